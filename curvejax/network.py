@@ -1,0 +1,228 @@
+"""The curve network with normals: the input of the whole pipeline (paper Section 3).
+
+A network is ``P`` points with unit surface normals and a list of curves, each an ordered list
+of point indices. A point index that appears in two or more curves, or twice in one curve other
+than as the closing repeat of a closed curve, is a *node* (a curve intersection).
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import NetworkError
+
+#: relative deviation of a normal's length from 1 above which normalising it warns.
+NORMAL_LENGTH_WARN = 1e-3
+
+
+@dataclass(frozen=True)
+class Curve:
+    """One curve of the network: ``indices (k,)`` into the network's points, in order.
+
+    The curve is closed when its first and last index are equal. ``boundary`` tags a curve that
+    bounds an open surface: the surface lies on one side of it only.
+    """
+
+    indices: np.ndarray
+    boundary: bool = False
+
+    def __post_init__(self):
+        idx = np.asarray(self.indices)
+        if idx.ndim != 1 or (idx.size and not np.issubdtype(idx.dtype, np.integer)):
+            if idx.ndim == 1 and idx.size and np.all(np.mod(idx, 1) == 0):
+                idx = idx.astype(np.int64)
+            else:
+                raise NetworkError("a curve's indices must be a 1-D array of integers")
+        idx = idx.astype(np.int64, copy=True)
+        idx.setflags(write=False)
+        object.__setattr__(self, "indices", idx)
+        object.__setattr__(self, "boundary", bool(self.boundary))
+
+    @property
+    def closed(self) -> bool:
+        return len(self.indices) > 1 and self.indices[0] == self.indices[-1]
+
+    def reversed(self) -> "Curve":
+        return Curve(self.indices[::-1], self.boundary)
+
+
+@dataclass(frozen=True, eq=False)
+class CurveNetwork:
+    """Points ``(P,3)``, unit normals ``(P,3)`` and curves, validated on construction.
+
+    Non-unit normals are normalised (with a warning when a length is off by more than 1e-3);
+    everything else that would make the network impossible to surface raises
+    :class:`~curvejax.errors.NetworkError` naming the curve and point.
+
+    ``source`` names where the network came from (a file path), for error messages.
+    """
+
+    points: np.ndarray
+    normals: np.ndarray
+    curves: tuple[Curve, ...]
+    source: str | None = field(default=None)
+
+    def __post_init__(self):
+        P = _as_array(self.points, "points")
+        N = _as_array(self.normals, "normals")
+        if N.shape != P.shape:
+            raise NetworkError(
+                f"{self._where()}normals have shape {N.shape} but points have {P.shape}; "
+                "give one normal per point"
+            )
+        curves = tuple(c if isinstance(c, Curve) else Curve(c) for c in self.curves)
+        object.__setattr__(self, "curves", curves)
+        self._check_finite(P, "position")
+        self._check_finite(N, "normal")
+        N = self._normalised(N)
+        P.setflags(write=False)
+        N.setflags(write=False)
+        object.__setattr__(self, "points", P)
+        object.__setattr__(self, "normals", N)
+        self._check_curves()
+        self._check_nodes()
+        self._check_normal_flips()
+
+    # -- derived structure ------------------------------------------------------------------
+
+    @property
+    def nodes(self) -> np.ndarray:
+        """Sorted point indices of the nodes ``(k,)``.
+
+        A node is a point used by two or more curves, or twice by one curve (not counting the
+        closing repeat of a closed curve). A closed curve that meets no other curve gets its
+        first point as a node, so that every curve splits into segments between nodes.
+        """
+        cached = self.__dict__.get("_nodes")
+        if cached is not None:
+            return cached
+        counts = np.zeros(len(self.points), dtype=np.int64)
+        for c in self.curves:
+            idx = c.indices[:-1] if c.closed else c.indices
+            np.add.at(counts, idx, 1)
+        is_node = counts >= 2
+        for c in self.curves:
+            if c.closed and not is_node[c.indices[:-1]].any():
+                is_node[c.indices[0]] = True
+        nodes = np.flatnonzero(is_node)
+        nodes.setflags(write=False)
+        self.__dict__["_nodes"] = nodes
+        return nodes
+
+    def with_normals(self, normals) -> "CurveNetwork":
+        """A copy of this network with other normals ``(P,3)``."""
+        return CurveNetwork(self.points, normals, self.curves, self.source)
+
+    def median_spacing(self) -> float:
+        """Median distance between consecutive samples over all curves: the default spacing."""
+        d = np.concatenate(
+            [np.linalg.norm(np.diff(self.points[c.indices], axis=0), axis=1) for c in self.curves]
+        )
+        return float(np.median(d))
+
+    def bounding_box_diagonal(self) -> float:
+        return float(np.linalg.norm(self.points.max(0) - self.points.min(0)))
+
+    # -- validation -------------------------------------------------------------------------
+
+    def _where(self) -> str:
+        return f"{self.source}: " if self.source else ""
+
+    def _check_finite(self, X, what):
+        bad = np.flatnonzero(~np.isfinite(X).all(axis=1))
+        if bad.size:
+            raise NetworkError(
+                f"{self._where()}point {bad[0]} has a {what} that is not finite ({X[bad[0]]}); "
+                f"{bad.size} point(s) in all. Remove or repair them."
+            )
+
+    def _normalised(self, N):
+        length = np.linalg.norm(N, axis=1)
+        zero = np.flatnonzero(length < 1e-12)
+        if zero.size:
+            raise NetworkError(
+                f"{self._where()}point {zero[0]} has a zero normal; {zero.size} point(s) in all. "
+                "Every point needs the unit surface normal there."
+            )
+        off = np.abs(length - 1.0)
+        if off.max() > NORMAL_LENGTH_WARN:
+            k = int(off.argmax())
+            warnings.warn(
+                f"{self._where()}normals are not unit (point {k} has length {length[k]:.6g}); "
+                "normalising them",
+                stacklevel=4,
+            )
+        return N / length[:, None]
+
+    def _check_curves(self):
+        n = len(self.points)
+        if not self.curves:
+            raise NetworkError(f"{self._where()}the network has no curves")
+        scale = max(self.bounding_box_diagonal(), 1e-300)
+        for ci, c in enumerate(self.curves):
+            idx = c.indices
+            if len(idx) < 2:
+                raise NetworkError(
+                    f"{self._where()}curve {ci} has {len(idx)} point(s); a curve needs at least two"
+                )
+            out = np.flatnonzero((idx < 0) | (idx >= n))
+            if out.size:
+                raise NetworkError(
+                    f"{self._where()}curve {ci}, position {out[0]}: point index {idx[out[0]]} is out "
+                    f"of range (the network has {n} points, indices 0..{n - 1})"
+                )
+            if c.closed and len(np.unique(idx)) < 3:
+                raise NetworkError(
+                    f"{self._where()}curve {ci} is closed but has fewer than three distinct points"
+                )
+            step = np.linalg.norm(np.diff(self.points[idx], axis=0), axis=1)
+            dup = np.flatnonzero(step <= 1e-12 * scale)
+            if dup.size:
+                k = int(dup[0])
+                raise NetworkError(
+                    f"{self._where()}curve {ci}, positions {k} and {k + 1} (points {idx[k]} and "
+                    f"{idx[k + 1]}) are the same point twice in a row; remove the duplicate"
+                )
+
+    def _check_nodes(self):
+        is_node = np.zeros(len(self.points), dtype=bool)
+        is_node[self.nodes] = True
+        for ci, c in enumerate(self.curves):
+            if c.closed:
+                continue
+            for end in (c.indices[0], c.indices[-1]):
+                if not is_node[end]:
+                    raise NetworkError(
+                        f"{self._where()}curve {ci} is open and its end point {end} meets no other "
+                        "curve (a dangling curve): every open curve must end on another curve. "
+                        "Close it (repeat its first index at the end), join it to the network, or "
+                        "remove it"
+                    )
+
+    def _check_normal_flips(self):
+        for ci, c in enumerate(self.curves):
+            n = self.normals[c.indices]
+            dots = np.einsum("ij,ij->i", n[:-1], n[1:])
+            bad = np.flatnonzero(dots < 0)
+            if bad.size:
+                k = int(bad[0])
+                raise NetworkError(
+                    f"{self._where()}curve {ci}: the normals flip between positions {k} and {k + 1} "
+                    f"(points {c.indices[k]} and {c.indices[k + 1]}, n.n' = {dots[k]:.3f}); normals "
+                    "must all point to the same side of the surface. Flip the wrong ones"
+                )
+
+
+def _as_array(X, what) -> np.ndarray:
+    try:
+        A = np.array(X, dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        raise NetworkError(f"{what} must be a (P,3) array of numbers: {e}") from None
+    if A.ndim != 2 or A.shape[1] != 3:
+        raise NetworkError(f"{what} must have shape (P,3); got {A.shape}")
+    if A.shape[0] == 0:
+        raise NetworkError(f"the network has no {what}")
+    return A
