@@ -155,7 +155,9 @@ class CurveNetwork:
                 "normalising them",
                 stacklevel=4,
             )
-        return N / length[:, None]
+        # Rows already unit to rounding stay bit-identical, so that files round-trip exactly.
+        scale = np.where(off > 4 * np.finfo(float).eps, length, 1.0)
+        return N / scale[:, None]
 
     def _check_curves(self):
         n = len(self.points)

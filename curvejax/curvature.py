@@ -1,0 +1,65 @@
+"""The mean curvature guide, formula (1) of the paper, and its scalar versions.
+
+Formula (1) sums, over the edges opposite a vertex ``v`` (oriented counter-clockwise around it),
+the normalised average of the three vertex normals of the face crossed with the edge, and
+divides by the Voronoi area ``A`` of ``v``:
+
+    h1(v) = (1/A) sum_i  normalize(n* + n*_i + n*_{i+1}) x (v*_{i+1} - v*_i)        (1)
+
+**Normalisation (written down once, here).** Since ``(L_s x)_v = -(1/2) sum_f n_f x e_f`` for
+the cotangent Laplacian (the gradient of the one-ring's area), formula (1) with the true face
+normals ``n_f`` equals ``-2 (M^-1 L_s x)_v = -2 Delta v``: as printed it is *twice* the mean
+curvature vector, about ``4 H n`` on a sphere (``H`` the mean of the principal curvatures). We
+therefore define
+
+    hvec(v) = h1(v) / 2,           so that  hvec ~ -Delta v ~ 2 H n,
+
+and the energy (2) reads ``sum_v A_v |Delta v + h(v) n*(v)|^2`` with the scalar ``h``:
+
+- ``curvature="signed"``: ``h = hvec . n*`` (keeps the sign in concave and saddle regions);
+- ``curvature="norm"``:   ``h = |hvec|``, the paper's choice.
+
+With exact normals on an exact sphere the residual ``Delta v + h n*`` then vanishes up to the
+discretisation error, so the sphere is (to that error) a minimiser; ``tests/test_curvature.py``
+checks it.
+"""
+
+from __future__ import annotations
+
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+
+from .errors import OptionError
+
+CURVATURES = ("signed", "norm")
+
+
+def normalize(X: jax.Array) -> jax.Array:
+    """Rows of ``X (k,3)`` scaled to unit length."""
+    return X / jnp.linalg.norm(X, axis=-1, keepdims=True)
+
+
+@partial(jax.jit, static_argnames=("n",))
+def mean_curvature_vectors(V: jax.Array, N: jax.Array, F: jax.Array, A: jax.Array, n: int) -> jax.Array:
+    """``hvec (n,3)``: formula (1) divided by 2 (see the module docstring).
+
+    ``V (n,3)`` positions, ``N (n,3)`` unit vertex normals, ``F (m,3)`` counter-clockwise faces,
+    ``A (n,)`` Voronoi areas.
+    """
+    m = normalize(N[F].sum(1))  # (m,3)
+    X = V[F]
+    opposite = X[:, [2, 0, 1]] - X[:, [1, 2, 0]]  # edge opposite corner i, counter-clockwise
+    contrib = jnp.cross(m[:, None, :], opposite)
+    h1 = jax.ops.segment_sum(contrib.reshape(-1, 3), F.ravel(), num_segments=n) / A[:, None]
+    return 0.5 * h1
+
+
+def scalar_curvature(hvec: jax.Array, N: jax.Array, curvature: str) -> jax.Array:
+    """``h (n,)`` from ``hvec (n,3)`` and normals ``N (n,3)``: signed ``hvec . n`` or ``|hvec|``."""
+    if curvature == "signed":
+        return jnp.sum(hvec * N, -1)
+    if curvature == "norm":
+        return jnp.linalg.norm(hvec, axis=-1)
+    raise OptionError(f"unknown curvature {curvature!r}; choose one of {CURVATURES}")

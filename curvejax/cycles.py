@@ -1,0 +1,162 @@
+"""Cycle detection from the local tangent space at the nodes (paper Section 3.2).
+
+Every segment gives two *half-edges*, one each way; half-edge ``2s`` runs along segment ``s``
+from its start node to its end node, ``2s + 1`` back. At each node the outgoing half-edges are
+sorted counter-clockwise around the node's normal. A cycle is traced with its patch on the left,
+seen from the normals: arriving at a node along ``h``, the next half-edge is the one just before
+``twin(h)`` in that counter-clockwise order. Each half-edge lies on exactly one cycle, so every
+interior segment is used twice, once each way.
+
+A boundary segment has surface on one side only. Its outer half-edges close up into cycles made
+of boundary half-edges alone that run clockwise around the normals; those cycles are dropped.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import NetworkError
+from .geometry import tangent_basis
+from .resample import Resampling
+
+#: two segments leaving a node closer than this angle (radians) make the order ambiguous.
+MIN_NODE_ANGLE = np.deg2rad(0.5)
+
+
+@dataclass(frozen=True)
+class Cycles:
+    """The patches' boundaries.
+
+    ``halfedges[c] (k,)`` are the half-edge ids of cycle ``c`` in order; ``loops[c] (r,)`` the
+    resampled vertex ids around it (counter-clockwise seen from the normals, no repeat).
+    """
+
+    halfedges: tuple[np.ndarray, ...]
+    loops: tuple[np.ndarray, ...]
+    n_nodes: int
+    n_segments: int
+
+    @property
+    def euler_characteristic(self) -> int:
+        return self.n_nodes - self.n_segments + len(self.loops)
+
+
+def find_cycles(rs: Resampling) -> Cycles:
+    """Trace the cycles of the resampled network ``rs`` (see the module docstring)."""
+    segs = rs.segments
+    n_he = 2 * len(segs)
+    origin = np.array([[s.start, s.end] for s in segs]).ravel()
+    leaving = np.array([[s.start_tangent, s.end_tangent] for s in segs]).reshape(n_he, 3)
+
+    # Counter-clockwise order of the outgoing half-edges around each node's normal.
+    n = rs.normals[origin]
+    e1, e2 = tangent_basis(n)
+    x, y = np.einsum("ij,ij->i", leaving, e1), np.einsum("ij,ij->i", leaving, e2)
+    flat = np.hypot(x, y) < 1e-6
+    if flat.any():
+        h = int(np.flatnonzero(flat)[0])
+        raise NetworkError(
+            f"curve {segs[h // 2].curve} leaves node {rs.node_points[origin[h]]} along the "
+            "node's normal, so it has no direction in the tangent plane; check the normal there"
+        )
+    angle = np.arctan2(y, x)
+    order = np.lexsort((angle, origin))  # grouped by node, counter-clockwise within
+    node_of = origin[order]
+    first = np.searchsorted(node_of, node_of, side="left")
+    degree = np.bincount(node_of, minlength=rs.n_nodes)[node_of]
+    rank = np.arange(n_he) - first
+    _check_unambiguous(rs, segs, order, angle[order], node_of, first, degree, rank)
+
+    # prev_ccw[h]: the outgoing half-edge just before h around h's origin.
+    prev_ccw = np.empty(n_he, dtype=np.int64)
+    prev_ccw[order] = order[first + (rank - 1) % degree]
+    twin = np.arange(n_he) ^ 1
+    nxt = prev_ccw[twin]
+
+    halfedges = _orbits(nxt)
+    halfedges = _drop_outer_boundary(rs, segs, halfedges)
+    _check_usage(rs, segs, halfedges)
+    loops = tuple(_loop_vertices(segs, c) for c in halfedges)
+    return Cycles(tuple(halfedges), loops, rs.n_nodes, len(segs))
+
+
+def _check_unambiguous(rs, segs, order, angle, node_of, first, degree, rank):
+    last = first + degree - 1
+    gap = np.where(rank < degree - 1, angle[np.minimum(np.arange(len(order)) + 1, last)] - angle,
+                   angle[first] + 2 * np.pi - angle)
+    bad = np.flatnonzero((gap < MIN_NODE_ANGLE) & (degree > 1))
+    if bad.size:
+        i = int(bad[0])
+        j = int(first[i] + (rank[i] + 1) % degree[i])
+        a, b = segs[order[i] // 2], segs[order[j] // 2]
+        raise NetworkError(
+            f"at node {rs.node_points[node_of[i]]}, curves {a.curve} and {b.curve} leave in the same "
+            f"direction ({np.degrees(gap[i]):.2g} degrees apart), so their order around the node is "
+            "ambiguous; make the curves cross at an angle, or check the node's normal"
+        )
+
+
+def _orbits(nxt: np.ndarray) -> list[np.ndarray]:
+    """The cycles of the permutation ``nxt``, each starting at its smallest element."""
+    seen = np.zeros(len(nxt), dtype=bool)
+    out = []
+    for h0 in range(len(nxt)):
+        if seen[h0]:
+            continue
+        cyc = [h0]
+        seen[h0] = True
+        h = nxt[h0]
+        while h != h0:
+            cyc.append(int(h))
+            seen[h] = True
+            h = nxt[h]
+        out.append(np.array(cyc))
+    return out
+
+
+def _loop_vertices(segs, cycle) -> np.ndarray:
+    return np.concatenate([_directed(segs, h)[:-1] for h in cycle])
+
+
+def _directed(segs, h) -> np.ndarray:
+    v = segs[h // 2].vertices
+    return v if h % 2 == 0 else v[::-1]
+
+
+def _drop_outer_boundary(rs, segs, cycles):
+    """Drop the cycles of boundary half-edges alone that run clockwise around the normals."""
+    keep = []
+    for c in cycles:
+        if all(segs[h // 2].boundary for h in c):
+            loop = _loop_vertices(segs, c)
+            X = rs.points[loop]
+            area = 0.5 * np.cross(X, np.roll(X, -1, axis=0)).sum(0)
+            if area @ rs.normals[loop].mean(0) < 0:
+                continue
+        keep.append(c)
+    return keep
+
+
+def _check_usage(rs, segs, cycles):
+    uses = np.zeros(len(segs), dtype=np.int64)
+    for ci, c in enumerate(cycles):
+        s, k = np.unique(np.asarray(c) // 2, return_counts=True)
+        if (k > 1).any():
+            bad = segs[s[k > 1][0]]
+            raise NetworkError(
+                f"a segment of curve {bad.curve} (between nodes {rs.node_points[bad.start]} and "
+                f"{rs.node_points[bad.end]}) has the same patch on both sides, so that patch is not "
+                "a disc; the curve dangles into a patch or bridges two parts: connect or remove it"
+            )
+        uses[s] += 1
+    for s, seg in enumerate(segs):
+        want = 1 if seg.boundary else 2
+        if uses[s] != want:
+            kind = "a boundary" if seg.boundary else "an interior"
+            raise NetworkError(
+                f"{kind} segment of curve {seg.curve} (between nodes {rs.node_points[seg.start]} and "
+                f"{rs.node_points[seg.end]}) borders {uses[s]} patch(es) instead of {want}; tag every "
+                "curve on the surface's boundary as boundary (flag 1) and no other"
+            )

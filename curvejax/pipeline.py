@@ -1,0 +1,303 @@
+"""The whole method (paper Section 3.1): network -> mesh topology -> variational surface.
+
+``discretize`` is the discrete part (resampling, cycles, Triangle), done once per network and
+spacing; everything after it is continuous and lives in JAX.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.experimental import sparse as jsparse
+
+from .curvature import CURVATURES, mean_curvature_vectors, normalize, scalar_curvature
+from .cycles import Cycles, find_cycles
+from .errors import OptionError, SolveError
+from .network import CurveNetwork
+from .operators import LaplacianPattern, cotangent_laplacian, from_scipy, to_scipy, voronoi_areas
+from .propagate import biharmonic_matrix, propagate, propagate_normals, split
+from .resample import Resampling, resample
+from .solve import ENERGIES, EnergySystem, energy_matrices, energy_system, soft_weights, solve_positions
+from .solvers import BACKENDS, SPDSystem, check_converged, default_backend, spd_system
+from .tessellate import Tessellation, tessellate
+
+
+@dataclass(frozen=True)
+class Discretization:
+    """The discrete stages' results for one network at one spacing, with their timings (s)."""
+
+    network: CurveNetwork
+    resampling: Resampling
+    cycles: Cycles
+    tessellation: Tessellation
+    timings: dict = field(default_factory=dict)
+
+
+def discretize(net: CurveNetwork, spacing: float | None = None) -> Discretization:
+    """Resample ``net`` at ``spacing`` (default: its median sample spacing), find its cycles and
+    tessellate them (Sections 3.2, 3.3)."""
+    h = net.median_spacing() if spacing is None else spacing
+    timings = {}
+    t = time.perf_counter()
+    rs = resample(net, h)
+    timings["resample"] = time.perf_counter() - t
+    t = time.perf_counter()
+    cyc = find_cycles(rs)
+    timings["cycles"] = time.perf_counter() - t
+    t = time.perf_counter()
+    tess = tessellate(rs, cyc)
+    timings["tessellate"] = time.perf_counter() - t
+    return Discretization(net, rs, cyc, tess, timings)
+
+
+# -- the continuous part --------------------------------------------------------------------
+
+METHODS = ("ours", "biharmonic")
+LAPLACIANS = ("initial", "planar")
+DEFAULTS = dict(method="ours", solver="auto", soft_weight=None, laplacian="initial",
+                curvature="signed", energy="area")
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class Model:
+    """Everything the map from input normals to output vertices needs, as a pytree of arrays.
+
+    ``S (c,P)`` resamples input normals onto the ``c`` curve vertices at positions
+    ``X_c (c,3)``; ``V_star (n,3)`` the propagated positions; ``A_star (n,)`` their Voronoi
+    areas; ``normals``/``normal_B`` the propagation system of ``N*``; ``energy`` the final solve.
+    """
+
+    S: jsparse.BCOO
+    X_c: jax.Array
+    V_star: jax.Array
+    A_star: jax.Array
+    F: jax.Array
+    normals: SPDSystem
+    normal_B: jsparse.BCOO
+    energy: EnergySystem
+    curvature: str = field(metadata=dict(static=True))
+    method: str = field(metadata=dict(static=True))
+
+
+@jax.jit
+def propagated_normals(model: Model, normals_in: jax.Array) -> jax.Array:
+    """``N* (n,3)`` from the input normals ``(P,3)``: resampled, normalised, propagated."""
+    N_c = normalize(model.S @ normals_in)
+    return propagate_normals(model.normals, model.normal_B, N_c)
+
+
+@jax.jit
+def curvature_target(model: Model, N_star: jax.Array) -> jax.Array:
+    """``h (n,)``, the scalar mean curvature of formula (1) on ``V*`` with normals ``N*``."""
+    n = model.V_star.shape[0]
+    hvec = mean_curvature_vectors(model.V_star, N_star, model.F, model.A_star, n)
+    return scalar_curvature(hvec, N_star, model.curvature)
+
+
+@jax.jit
+def optimal_vertices(model: Model, N_star: jax.Array, h: jax.Array) -> jax.Array:
+    """``V (n,3)`` minimising energy (2) under the constraints (3) for ``N*`` and ``h``."""
+    if model.method == "biharmonic":
+        return model.V_star
+    return solve_positions(model.energy, model.X_c, h[:, None] * N_star)
+
+
+@jax.jit
+def vertices_from_normals(model: Model, normals_in: jax.Array) -> jax.Array:
+    """The whole continuous pipeline: input normals ``(P,3)`` -> output vertices ``(n,3)``."""
+    N_star = propagated_normals(model, normals_in)
+    return optimal_vertices(model, N_star, curvature_target(model, N_star))
+
+
+def build_model(disc: Discretization, method: str = "ours", solver: str = "auto",
+                soft_weight: float | None = None, laplacian: str = "initial",
+                curvature: str = "signed", energy: str = "area"):
+    """Operators, propagation of ``V*``, factorisations and the final system for ``disc``.
+
+    Returns ``(model, keep, timings)``: ``keep`` holds the host-side factors, which must stay
+    alive while ``model`` is used.
+    """
+    _check_option("method", method, METHODS)
+    _check_option("laplacian", laplacian, LAPLACIANS)
+    _check_option("curvature", curvature, CURVATURES)
+    _check_option("energy", energy, ENERGIES)
+    backend = default_backend() if solver == "auto" else solver
+    _check_option("solver", backend, BACKENDS + ("auto",))
+    keep: list = []
+    make = lambda A: spd_system(A, backend, keep)  # noqa: E731
+    timings = {}
+    tess, rs = disc.tessellation, disc.resampling
+    c, n = tess.n_constrained, len(tess.V0)
+    F = jnp.asarray(tess.F)
+    X_c = jnp.asarray(rs.points)
+
+    clock = _Clock(timings)
+    pattern = LaplacianPattern.of(tess.F, n)
+    L1 = to_scipy(cotangent_laplacian(tess.uv, pattern))
+    M1 = np.asarray(voronoi_areas(jnp.asarray(tess.uv), F, n))
+    Q1_ff, Q1_fc = split(biharmonic_matrix(L1, M1), c)
+    clock("operators")
+    sys1 = make(Q1_ff)
+    clock("factorize")
+    B1 = from_scipy(Q1_fc)
+    V_star = propagate(sys1, B1, X_c)
+    check_converged(sys1, V_star[c:], -(B1 @ X_c), "position propagation")
+    clock("propagate")
+
+    A_star = voronoi_areas(V_star[F], F, n)
+    if laplacian == "initial":
+        L2 = to_scipy(cotangent_laplacian(V_star[F], pattern))
+        M2 = np.asarray(A_star)
+        Q2_ff, Q2_fc = split(biharmonic_matrix(L2, M2), c)
+        clock("operators")
+        sys2 = make(Q2_ff)
+        clock("factorize")
+    else:
+        L2, M2, Q2_ff, Q2_fc, sys2 = L1, M1, Q1_ff, Q1_fc, sys1
+
+    Q, G = energy_matrices(L2, M2, energy)
+    if soft_weight is None:
+        k, w = c, None
+    else:
+        k = rs.n_nodes
+        w = soft_weights(rs.points, _curve_edges(rs), k, soft_weight, disc.network.bounding_box_diagonal())
+    reuse = energy == "area" and w is None  # then the final matrix is the propagation matrix
+    es = energy_system(Q, G, rs.points, k, w, (lambda A: sys2) if reuse else make)
+    clock("factorize")
+    model = Model(
+        from_scipy(rs.S), X_c, V_star, A_star, F, sys2,
+        from_scipy(Q2_fc), es, curvature, method,
+    )
+    return model, keep, timings
+
+
+def _curve_edges(rs: Resampling) -> np.ndarray:
+    return np.concatenate([np.stack([s.vertices[:-1], s.vertices[1:]], 1) for s in rs.segments])
+
+
+def _check_option(name, value, allowed):
+    if value not in allowed:
+        raise OptionError(f"unknown {name} {value!r}; choose one of {', '.join(map(repr, allowed))}")
+
+
+class _Clock:
+    """Adds the seconds since the previous call to ``timings[stage]``."""
+
+    def __init__(self, timings):
+        self.timings = timings
+        self.t = time.perf_counter()
+
+    def __call__(self, stage, result=None):
+        if result is not None:
+            jax.block_until_ready(result)
+        t = time.perf_counter()
+        self.timings[stage] = self.timings.get(stage, 0.0) + t - self.t
+        self.t = t
+        return result
+
+
+@dataclass(frozen=True)
+class Surface:
+    """The result of :func:`surface` (numpy arrays).
+
+    ``vertices (n,3)``, ``faces (m,3)`` (counter-clockwise seen from the normals' side),
+    ``constrained (c,)`` the curve vertex ids, ``normals (n,3)`` the propagated ``N*``,
+    ``initial_vertices (n,3)`` ``V*``, ``mean_curvature (n,)`` the ``h`` of formula (1) that
+    guided the solve, ``timings`` seconds per stage, ``options`` the options used,
+    ``fallback`` the patches whose projection folded (embedded on a circle instead).
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    constrained: np.ndarray
+    normals: np.ndarray
+    initial_vertices: np.ndarray
+    mean_curvature: np.ndarray
+    timings: dict
+    options: dict
+    fallback: tuple = ()
+    spacing: float = 0.0
+
+    @property
+    def n_free(self) -> int:
+        return len(self.vertices) - len(self.constrained)
+
+    def stats(self) -> dict:
+        """Sizes, timings and options, JSON-ready."""
+        return dict(
+            n_vertices=len(self.vertices), n_faces=len(self.faces), n_constrained=len(self.constrained),
+            n_free=self.n_free, spacing=self.spacing, fallback_patches=list(self.fallback),
+            timings={k: round(v, 6) for k, v in self.timings.items()},
+            total_seconds=round(sum(self.timings.values()), 6), options=self.options,
+        )
+
+
+def surface(net: CurveNetwork, spacing: float | None = None, method: str = "ours",
+            solver: str = "auto", soft_weight: float | None = None, laplacian: str = "initial",
+            curvature: str = "signed", energy: str = "area") -> Surface:
+    """Surface the curve network ``net`` (the paper's whole pipeline, Section 3.1).
+
+    ``spacing``: resampling distance (default: the median input sample spacing). ``method``:
+    ``"ours"`` (energy (2)) or ``"biharmonic"`` (``V*`` itself). ``solver``: ``"direct"``,
+    ``"cg"`` or ``"auto"``. ``soft_weight``: None for hard constraints, else the dimensionless
+    weight of Section 4.5's soft constraints (see ``solve.py``). ``laplacian``: cotangent weights
+    from the propagated positions ``V*`` (``"initial"``) or the per-patch planar triangulations
+    (``"planar"``, the paper's). ``curvature``: ``"signed"`` or ``"norm"`` (``curvature.py``).
+    ``energy``: ``"area"`` or ``"uniform"`` (``solve.py``).
+    """
+    options = dict(method=method, solver=solver, soft_weight=soft_weight, laplacian=laplacian,
+                   curvature=curvature, energy=energy)
+    disc = discretize(net, spacing)
+    model, keep, timings = build_model(disc, **options)
+    clock = _Clock(timings)
+    N_star = clock("normals", propagated_normals(model, jnp.asarray(net.normals)))
+    h = clock("curvature", curvature_target(model, N_star))
+    V = clock("solve", optimal_vertices(model, N_star, h))
+    _check_final(model, N_star, h, V)
+    del keep
+    tess = disc.tessellation
+    return Surface(
+        np.asarray(V), tess.F, tess.constrained, np.asarray(N_star), np.asarray(model.V_star),
+        np.asarray(h), {**disc.timings, **timings}, options, tess.fallback, disc.resampling.spacing,
+    )
+
+
+def _check_final(model: Model, N_star, h, V):
+    if model.method == "biharmonic":
+        return
+    es = model.energy
+    b = es.rhs0 - es.B @ model.X_c[: es.k] - es.G @ (h[:, None] * N_star)
+    check_converged(es.system, V[es.k:], b, "final")
+    if not np.isfinite(np.asarray(V)).all():
+        raise SolveError("the surface has non-finite vertices; the mesh may have degenerate triangles")
+
+
+class NormalsToVertices:
+    """``fn(normals (P,3)) -> vertices (n,3)``: the jit-compiled, differentiable map.
+
+    A pure JAX function of the input normals for a fixed network topology (all discrete work
+    and factorisations done once); it holds its model and factors. Attributes: ``model``,
+    ``discretization``.
+    """
+
+    def __init__(self, model: Model, keep: list, disc: Discretization):
+        self.model, self._keep, self.discretization = model, keep, disc
+
+    def __call__(self, normals: jax.Array) -> jax.Array:
+        return vertices_from_normals(self.model, normals)
+
+
+def normals_to_vertices(net: CurveNetwork, spacing: float | None = None, **options):
+    """``(fn, n0)``: ``fn`` maps input normals ``(P,3)`` to output vertices ``(n,3)`` (see
+    :class:`NormalsToVertices`); ``n0 (P,3)`` are the network's own normals.
+
+    Options as for :func:`surface`.
+    """
+    disc = discretize(net, spacing)
+    model, keep, _ = build_model(disc, **{**DEFAULTS, **options})
+    return NormalsToVertices(model, keep, disc), jnp.asarray(net.normals)

@@ -1,0 +1,55 @@
+"""Biharmonic propagation (paper Section 3.4, "Initial vertices and propagated normals").
+
+``L^2 X = 0`` on the free rows with the curve vertices as hard constraints. Since ``M`` is
+diagonal, the free rows of ``L^2 X = M^-1 L_s M^-1 L_s X`` vanish exactly when those of
+``Q X = L_s M^-1 L_s X`` do, and eliminating the constrained unknowns leaves the symmetric
+positive definite system
+
+    Q_ff X_f = -Q_fc X_c,
+
+the paper's row elimination, and also the minimiser of ``sum_v A_v |Delta x_v|^2``. The
+vertex order puts the ``c`` constrained vertices first, so ``X = [X_c; X_f]``.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import scipy.sparse as sp
+from jax.experimental import sparse as jsparse
+
+from .curvature import normalize
+from .solvers import SPDSystem, solve
+
+
+def biharmonic_matrix(L: sp.spmatrix, M: np.ndarray, power: int = 2) -> sp.csr_matrix:
+    """``Q = (-1)^power L_s (M^-1 L_s)^(power-1)``, SPD on the free block; ``power`` 2 or 3.
+
+    ``L (n,n)`` the cotangent matrix, ``M (n,)`` vertex areas. ``power=2`` is the bi-, 3 the
+    triharmonic energy (libigl's ``harmonic(k)`` uses the same matrices).
+    """
+    L = sp.csr_matrix(L)
+    Minv = sp.diags(1.0 / np.asarray(M))
+    Q = -L
+    for _ in range(power - 1):
+        Q = Q @ Minv @ (-L)
+    return sp.csr_matrix(Q)
+
+
+def split(Q: sp.spmatrix, c: int) -> tuple[sp.csr_matrix, sp.csr_matrix]:
+    """``(Q_ff, Q_fc)`` of ``Q (n,n)`` for constrained vertices ``0..c-1``."""
+    Q = sp.csr_matrix(Q)
+    return Q[c:, c:].tocsr(), Q[c:, :c].tocsr()
+
+
+@jax.jit
+def propagate(system: SPDSystem, Q_fc: jsparse.BCOO, X_c: jax.Array) -> jax.Array:
+    """``X (n,d)``: the biharmonic interpolant of the constraint values ``X_c (c,d)``."""
+    X_f = solve(system, -(Q_fc @ X_c))
+    return jnp.concatenate([X_c, X_f])
+
+
+def propagate_normals(system: SPDSystem, Q_fc: jsparse.BCOO, N_c: jax.Array) -> jax.Array:
+    """``N* (n,3)``: the biharmonic propagation of the unit curve normals ``N_c``, normalised."""
+    return normalize(propagate(system, Q_fc, N_c))

@@ -1,0 +1,162 @@
+"""Resampling of the network (paper Section 3.3): segments, cubic splines, uniform arc length.
+
+Each curve is split at its nodes into *segments*. Along each segment, positions and normals are
+fitted with cubic splines over the chord-length parameter of the input samples and evaluated at
+points uniformly spaced in the spline's arc length. Nodes stay exactly where they were and are
+shared by all their segments.
+
+For fixed positions the evaluation is linear in the sample values, so the whole stage is one
+sparse matrix ``S (R,P)``: resampled positions are ``S @ points`` and resampled normals
+``normalize(S @ normals)``. Later stages differentiate through ``S`` with respect to the normals.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.interpolate import CubicSpline
+
+from .errors import OptionError
+from .network import CurveNetwork
+
+#: arc length is integrated with this many sub-steps per input interval.
+_ARC_SUBSTEPS = 16
+#: The largest mesh curvejax agrees to build (curve vertices here, all vertices in tessellate).
+MAX_VERTICES = 4_000_000
+
+
+@dataclass(frozen=True)
+class Segment:
+    """A piece of curve ``curve`` between two adjacent nodes.
+
+    ``samples (k,)`` are the input point indices from the start node to the end node, both
+    included; ``vertices (r,)`` the resampled vertex ids, likewise from node to node;
+    ``start_tangent``/``end_tangent (3,)`` unit tangents pointing *into* the segment at each end.
+    """
+
+    curve: int
+    samples: np.ndarray
+    vertices: np.ndarray
+    boundary: bool
+    start_tangent: np.ndarray
+    end_tangent: np.ndarray
+
+    @property
+    def start(self) -> int:
+        """Resampled vertex id of the start node."""
+        return int(self.vertices[0])
+
+    @property
+    def end(self) -> int:
+        return int(self.vertices[-1])
+
+
+@dataclass(frozen=True)
+class Resampling:
+    """The resampled network.
+
+    ``points (R,3)`` and ``normals (R,3)`` (unit) are the curve vertices: the ``k`` nodes first
+    (in the order of ``node_points``, the nodes' input point indices), then the interior samples
+    of each segment in turn. ``S (R,P)`` maps input values to resampled ones (see module doc).
+    """
+
+    points: np.ndarray
+    normals: np.ndarray
+    S: sp.csr_matrix
+    node_points: np.ndarray
+    segments: tuple[Segment, ...]
+    spacing: float
+
+    @property
+    def n_nodes(self) -> int:
+        return len(self.node_points)
+
+
+def resample(net: CurveNetwork, spacing: float) -> Resampling:
+    """Split ``net`` into segments and resample each uniformly in arc length at ``spacing``.
+
+    A segment of arc length ``l`` gets ``max(1, round(l / spacing))`` equal intervals.
+    """
+    if not (np.isfinite(spacing) and spacing > 0):
+        raise OptionError(f"spacing must be a positive number; got {spacing}")
+    length = sum(np.linalg.norm(np.diff(net.points[c.indices], axis=0), axis=1).sum() for c in net.curves)
+    if length / spacing > MAX_VERTICES / 8:
+        raise OptionError(
+            f"spacing {spacing:.4g} would put about {length / spacing:.3g} vertices on the curves "
+            f"alone; use a spacing of {8 * length / MAX_VERTICES:.3g} or more"
+        )
+    nodes = net.nodes
+    node_vid = np.full(len(net.points), -1, dtype=np.int64)
+    node_vid[nodes] = np.arange(len(nodes))
+
+    rows, cols, vals = [np.arange(len(nodes))], [nodes], [np.ones(len(nodes))]
+    count = len(nodes)
+    segments = []
+    for ci, curve in enumerate(net.curves):
+        for samples in _split_at_nodes(curve.indices, curve.closed, node_vid >= 0):
+            W, tangents = _segment_resampling(net.points[samples], spacing, _is_loop(samples))
+            inner = np.arange(count, count + len(W) - 2)
+            count += len(inner)
+            r, c = np.nonzero(W[1:-1])
+            rows.append(inner[r])
+            cols.append(samples[c])
+            vals.append(W[1:-1][r, c])
+            vertices = np.concatenate([[node_vid[samples[0]]], inner, [node_vid[samples[-1]]]])
+            segments.append(Segment(ci, samples, vertices, curve.boundary, *tangents))
+    S = sp.csr_matrix(
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+        shape=(count, len(net.points)),
+    )
+    points = S @ net.points
+    normals = S @ net.normals
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    return Resampling(points, normals, S, nodes, tuple(segments), float(spacing))
+
+
+def _is_loop(samples) -> bool:
+    return samples[0] == samples[-1]
+
+
+def _split_at_nodes(indices: np.ndarray, closed: bool, is_node: np.ndarray) -> list[np.ndarray]:
+    """The sample index runs of a curve between consecutive nodes, node to node inclusive."""
+    if closed:
+        # Rotate the loop so that it starts (and ends) at a node.
+        body = indices[:-1]
+        first = int(np.flatnonzero(is_node[body])[0])
+        indices = np.concatenate([body[first:], body[:first], body[first : first + 1]])
+    cuts = np.flatnonzero(is_node[indices])
+    return [indices[a : b + 1] for a, b in zip(cuts[:-1], cuts[1:])]
+
+
+def _segment_resampling(X: np.ndarray, spacing: float, loop: bool):
+    """Resampling weights ``W (r,k)`` of one segment with input samples ``X (k,3)``.
+
+    ``W @ X`` are the resampled points, first and last rows exactly the end nodes. Returns also
+    the unit tangents pointing into the segment at its two ends.
+    """
+    t = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(X, axis=0), axis=1))])
+    bc = "periodic" if loop else "not-a-knot"
+    curve = CubicSpline(t, X, bc_type=bc)
+    speed = curve.derivative()
+
+    # Arc length of the spline itself (not the chord lengths), on a fine grid, then inverted.
+    fine = np.concatenate(
+        [np.linspace(a, b, _ARC_SUBSTEPS, endpoint=False) for a, b in zip(t[:-1], t[1:])] + [t[-1:]]
+    )
+    v = np.linalg.norm(speed(fine), axis=1)
+    arc = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(fine))])
+    n_int = max(1, int(round(arc[-1] / spacing)))
+    t_out = np.interp(np.linspace(0, arc[-1], n_int + 1), arc, fine)
+    t_out[0], t_out[-1] = t[0], t[-1]
+
+    Y = np.eye(len(t))
+    if loop:
+        Y[-1] = Y[0]  # the closing sample is the first one again
+    basis = CubicSpline(t, Y, bc_type=bc)
+    W = basis(t_out)
+    W[0], W[-1] = 0.0, 0.0
+    W[0, 0] = W[-1, -1] = 1.0  # the nodes exactly, not to rounding
+    d0, d1 = speed(t[0]), -speed(t[-1])
+    return W, (d0 / np.linalg.norm(d0), d1 / np.linalg.norm(d1))

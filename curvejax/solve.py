@@ -1,0 +1,111 @@
+"""The constrained optimisation, energy (2) under the constraints (3), with Section 4.5's soft
+constraints.
+
+**Energy.** With ``H = h N*`` (``n,3``, see ``curvature.py`` for ``h``):
+
+- ``energy="area"``: ``E = sum_v A_v |Delta v + h_v n*_v|^2 = (L V + M H)^T M^-1 (L V + M H)``,
+  the natural discretisation of ``int |Delta x + h n|^2 dA``. Its matrix ``L M^-1 L`` is the
+  propagation matrix, so with hard constraints one factorisation serves every solve.
+- ``energy="uniform"``: ``E = abar sum_v |Delta v + h_v n*_v|^2`` as printed in (2) (``abar``
+  the mean vertex area, a constant that does not move the minimiser but keeps ``soft_weight``
+  comparable between the two); matrix ``abar L M^-2 L``.
+
+**Constraints.** Hard constraints are eliminated: the unknowns ``U`` are the free vertices.
+With ``soft_weight = w`` (Section 4.5) the curve vertices other than the nodes join the
+unknowns and the energy gains ``(w / D^3) sum_s l_s |v_s - v*_s|^2``: ``l_s`` the curve length
+a vertex stands for (half its two curve edges) and ``D`` the bounding-box diagonal of the
+network, so that ``w`` is dimensionless, independent of the resolution, and the result moves
+and scales with the input. The nodes stay hard: they are where several curves agree.
+
+Setting the gradient to zero on ``U`` (known vertices ``K`` first in the vertex order):
+
+    (Q_UU + w' W) V_U = -Q_UK V_K - (G H)_U + w' W V*_U
+
+with ``Q = L M^-1 L`` and ``G = L`` (area) or ``Q = abar L M^-2 L`` and ``G = abar L M^-1``
+(uniform), ``W = diag(l_s)`` on the soft vertices.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import scipy.sparse as sp
+from jax.experimental import sparse as jsparse
+
+from .errors import OptionError
+from .operators import from_scipy
+from .solvers import SPDSystem, solve
+
+ENERGIES = ("area", "uniform")
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class EnergySystem:
+    """The final solve: ``system`` for ``Q_UU + w' W``, ``B = Q_UK (u,k)``, ``G_U (u,n)`` and the
+    constant part ``rhs0 (u,3)`` of the right-hand side; the first ``k`` vertices are known."""
+
+    system: SPDSystem
+    B: jsparse.BCOO
+    G: jsparse.BCOO
+    rhs0: jax.Array
+    k: int = field(metadata=dict(static=True))
+
+
+def energy_matrices(L: sp.spmatrix, M: np.ndarray, energy: str) -> tuple[sp.csr_matrix, sp.csr_matrix]:
+    """``(Q (n,n), G (n,n))`` of the energy (see the module docstring)."""
+    L = sp.csr_matrix(L)
+    if energy == "area":
+        return sp.csr_matrix(L @ sp.diags(1.0 / M) @ L), L
+    if energy == "uniform":
+        abar = float(np.mean(M))
+        G = sp.csr_matrix(abar * (L @ sp.diags(1.0 / M)))
+        return sp.csr_matrix(G @ sp.diags(1.0 / M) @ L), G
+    raise OptionError(f"unknown energy {energy!r}; choose one of {ENERGIES}")
+
+
+def soft_weights(X_c: np.ndarray, curve_edges: np.ndarray, k: int, soft_weight: float,
+                 diagonal: float) -> np.ndarray:
+    """``w' l (c,)``: the soft penalty of each curve vertex (0 for the ``k`` hard nodes).
+
+    ``curve_edges (e,2)`` are the edges along the resampled curves between vertices of ``X_c``.
+    """
+    if not (np.isfinite(soft_weight) and soft_weight > 0):
+        raise OptionError(f"soft_weight must be a positive number (or None for hard constraints); "
+                          f"got {soft_weight}")
+    length = np.linalg.norm(X_c[curve_edges[:, 0]] - X_c[curve_edges[:, 1]], axis=1)
+    l = 0.5 * (np.bincount(curve_edges[:, 0], length, len(X_c))
+               + np.bincount(curve_edges[:, 1], length, len(X_c)))
+    w = soft_weight / diagonal**3 * l
+    w[:k] = 0.0
+    return w
+
+
+def energy_system(Q: sp.spmatrix, G: sp.spmatrix, X_c: np.ndarray, k: int, w: np.ndarray | None,
+                  make_system) -> EnergySystem:
+    """Eliminate the first ``k`` vertices (known) from the energy ``Q, G``.
+
+    ``w (c,)``: soft penalties of the curve vertices (None for hard constraints, ``k = c``).
+    ``make_system(A)`` prepares the SciPy matrix ``A`` for solving (see ``solvers``).
+    """
+    Q = sp.csr_matrix(Q)
+    n = Q.shape[0]
+    A = Q[k:, k:]
+    rhs0 = np.zeros((n - k, 3))
+    if w is not None:
+        pad = np.zeros(n - k)
+        pad[: len(w) - k] = w[k:]
+        A = A + sp.diags(pad)
+        rhs0[: len(w) - k] = w[k:, None] * X_c[k:]
+    return EnergySystem(make_system(sp.csr_matrix(A)), from_scipy(Q[k:, :k]), from_scipy(G[k:]),
+                        jnp.asarray(rhs0), k)
+
+
+def solve_positions(es: EnergySystem, X_c: jax.Array, H: jax.Array) -> jax.Array:
+    """``V (n,3)`` minimising the energy with target ``H (n,3)`` and curve positions ``X_c``."""
+    X_K = X_c[: es.k]
+    V_U = solve(es.system, es.rhs0 - es.B @ X_K - es.G @ H)
+    return jnp.concatenate([X_K, V_U])

@@ -1,0 +1,101 @@
+"""Sparse symmetric positive definite solves, differentiable and usable under ``jit``/``vmap``.
+
+Two back ends behind one interface (DESIGN.md, "Solvers"):
+
+- ``direct``: sparse Cholesky factorised once per matrix at setup (``direct.py``);
+- ``cg``: preconditioned conjugate gradients in pure JAX (``cg.py``).
+
+Both go through ``jax.lax.custom_linear_solve`` with ``symmetric=True``: the matrix does not
+depend on what is differentiated (the normals), so a JVP or VJP is one more solve with the same
+matrix and factor.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import scipy.sparse as sp
+from jax.experimental import sparse as jsparse
+
+from ..errors import OptionError, SolveError
+from ..operators import from_scipy
+from .cg import cg_solve
+from .direct import CholeskyFactor, direct_solve
+
+BACKENDS = ("direct", "cg")
+#: CG stops when every residual entry is below this times the largest right-hand side entry.
+CG_TOL = 1e-13
+
+
+def default_backend() -> str:
+    """``solver="auto"``: the direct solver on the CPU (measured fastest there), CG elsewhere."""
+    return "direct" if jax.default_backend() == "cpu" else "cg"
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class SPDSystem:
+    """A sparse SPD matrix ``A (u,u)`` ready to solve with.
+
+    ``handle``: the Cholesky factor's handle (``direct``), ``inv_diag (u,)``: the Jacobi
+    preconditioner (``cg``). ``backend``, ``tol`` and ``max_steps`` are static.
+    """
+
+    A: jsparse.BCOO
+    inv_diag: jax.Array
+    handle: jax.Array
+    backend: str = field(metadata=dict(static=True))
+    tol: float = field(metadata=dict(static=True))
+    max_steps: int = field(metadata=dict(static=True))
+
+
+def spd_system(A: sp.spmatrix, backend: str, keep: list, tol: float = CG_TOL,
+               max_steps: int | None = None) -> SPDSystem:
+    """Prepare ``A`` (SciPy, SPD) for ``backend``; a direct factor is appended to ``keep``,
+    which the caller must hold for as long as it solves."""
+    if backend not in BACKENDS:
+        raise OptionError(f"unknown solver {backend!r}; choose one of {BACKENDS} or 'auto'")
+    if A.shape[0] == 0:
+        raise SolveError("the system has no unknowns: every vertex is constrained")
+    A = sp.csr_matrix(A)
+    handle = -1
+    if backend == "direct":
+        factor = CholeskyFactor(A)
+        keep.append(factor)
+        handle = factor.handle
+    return SPDSystem(
+        from_scipy(A), jnp.asarray(1.0 / A.diagonal()), jnp.asarray(handle, dtype=jnp.int64),
+        backend, tol, max_steps if max_steps is not None else max(1000, 10 * A.shape[0]),
+    )
+
+
+def solve(system: SPDSystem, b: jax.Array, x0: jax.Array | None = None) -> jax.Array:
+    """``A^-1 b`` for ``b (u,d)``; ``x0`` warm-starts CG (the direct solver ignores it)."""
+    matvec = lambda x: system.A @ x  # noqa: E731
+
+    def inverse(_, r):
+        if system.backend == "direct":
+            return direct_solve(system.handle, r)
+        return cg_solve(matvec, system.inv_diag, r, x0, system.tol, system.max_steps)
+
+    return jax.lax.custom_linear_solve(matvec, b, inverse, symmetric=True)
+
+
+def relative_residual(system: SPDSystem, x: jax.Array, b: jax.Array) -> float:
+    """``|A x - b| / |b|`` (Frobenius), for checking a solve after the fact."""
+    r = system.A @ x - b
+    return float(jnp.linalg.norm(r) / jnp.maximum(jnp.linalg.norm(b), 1e-300))
+
+
+def check_converged(system: SPDSystem, x, b, what: str, bound: float = 1e-6) -> float:
+    """Raise :class:`SolveError` when the solve of ``what`` left a residual above ``bound``."""
+    res = relative_residual(system, x, b)
+    if not np.isfinite(res) or res > bound:
+        hint = (f"CG stopped at its limit of {system.max_steps} iterations; use solver='direct', "
+                "or a coarser spacing" if system.backend == "cg" else
+                "the matrix may be singular: check for degenerate triangles or patches")
+        raise SolveError(f"the {what} solve did not converge (relative residual {res:.3g}); {hint}")
+    return res
