@@ -383,3 +383,8 @@ def _atomic_write(path, lines) -> None:
         raise FormatError(
             f"cannot write the file ({e.strerror}); check that its folder exists and is writable",
             str(path)) from e
+
+
+def write_text(path, text: str) -> None:
+    """Write ``text`` to ``path`` atomically (see :func:`write_mesh`), for JSON and reports."""
+    _atomic_write(path, [text])

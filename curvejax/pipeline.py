@@ -6,6 +6,7 @@ spacing; everything after it is continuous and lives in JAX.
 
 from __future__ import annotations
 
+import inspect
 import time
 from dataclasses import dataclass, field
 
@@ -58,8 +59,6 @@ def discretize(net: CurveNetwork, spacing: float | None = None) -> Discretizatio
 
 METHODS = ("ours", "biharmonic")
 LAPLACIANS = ("initial", "planar")
-DEFAULTS = dict(method="ours", solver="auto", soft_weight=None, laplacian="initial",
-                curvature="signed", energy="area")
 
 
 @jax.tree_util.register_dataclass
@@ -165,7 +164,7 @@ def build_model(disc: Discretization, method: str = "ours", solver: str = "auto"
         k, w = c, None
     else:
         k = rs.n_nodes
-        w = soft_weights(rs.points, _curve_edges(rs), k, soft_weight, disc.network.bounding_box_diagonal())
+        w = soft_weights(rs.points, _curve_edges(rs), k, soft_weight, float(jnp.sum(A_star)))
     reuse = energy == "area" and w is None  # then the final matrix is the propagation matrix
     es = energy_system(Q, G, rs.points, k, w, (lambda A: sys2) if reuse else make)
     clock("factorize")
@@ -301,3 +300,8 @@ def normals_to_vertices(net: CurveNetwork, spacing: float | None = None, **optio
     disc = discretize(net, spacing)
     model, keep, _ = build_model(disc, **{**DEFAULTS, **options})
     return NormalsToVertices(model, keep, disc), jnp.asarray(net.normals)
+
+
+#: The default options of :func:`surface` (and of the CLI), read off its signature.
+DEFAULTS = {k: p.default for k, p in inspect.signature(surface).parameters.items()
+            if k not in ("net", "spacing")}

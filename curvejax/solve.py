@@ -12,10 +12,10 @@ constraints.
 
 **Constraints.** Hard constraints are eliminated: the unknowns ``U`` are the free vertices.
 With ``soft_weight = w`` (Section 4.5) the curve vertices other than the nodes join the
-unknowns and the energy gains ``(w / D^3) sum_s l_s |v_s - v*_s|^2``: ``l_s`` the curve length
-a vertex stands for (half its two curve edges) and ``D`` the bounding-box diagonal of the
-network, so that ``w`` is dimensionless, independent of the resolution, and the result moves
-and scales with the input. The nodes stay hard: they are where several curves agree.
+unknowns and the energy gains ``(w / S^1.5) sum_s l_s |v_s - v*_s|^2``: ``l_s`` the curve
+length a vertex stands for (half its two curve edges) and ``S`` the area of the propagated
+surface ``V*``, so that ``w`` is dimensionless, independent of the resolution, and the result
+moves and scales with the input (a bounding box would not turn with it). The nodes stay hard: they are where several curves agree.
 
 Setting the gradient to zero on ``U`` (known vertices ``K`` first in the vertex order):
 
@@ -68,7 +68,7 @@ def energy_matrices(L: sp.spmatrix, M: np.ndarray, energy: str) -> tuple[sp.csr_
 
 
 def soft_weights(X_c: np.ndarray, curve_edges: np.ndarray, k: int, soft_weight: float,
-                 diagonal: float) -> np.ndarray:
+                 area: float) -> np.ndarray:
     """``w' l (c,)``: the soft penalty of each curve vertex (0 for the ``k`` hard nodes).
 
     ``curve_edges (e,2)`` are the edges along the resampled curves between vertices of ``X_c``.
@@ -79,7 +79,7 @@ def soft_weights(X_c: np.ndarray, curve_edges: np.ndarray, k: int, soft_weight: 
     length = np.linalg.norm(X_c[curve_edges[:, 0]] - X_c[curve_edges[:, 1]], axis=1)
     l = 0.5 * (np.bincount(curve_edges[:, 0], length, len(X_c))
                + np.bincount(curve_edges[:, 1], length, len(X_c)))
-    w = soft_weight / diagonal**3 * l
+    w = soft_weight / area**1.5 * l
     w[:k] = 0.0
     return w
 

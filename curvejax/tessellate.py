@@ -30,6 +30,8 @@ from .resample import MAX_VERTICES, Resampling
 AREA_FACTOR = 0.65
 #: Triangle's minimum angle (degrees) for quality triangles.
 MIN_ANGLE = 30
+#: Grid (in units of a patch's RMS radius) that Triangle's input is snapped to.
+_SNAP = 2.0**20
 #: Mean area per free vertex in units of h^2 under the bounds above (measured on the sphere).
 _AREA_PER_VERTEX = 0.85
 
@@ -99,14 +101,13 @@ def tessellate(rs: Resampling, cycles: Cycles) -> Tessellation:
         projected.append((patch, _circle(rs.points[loop]) if patch.fallback else uv))
     _check_size(sum(_signed_area(uv) for _, uv in projected), rs.spacing)
     for pi, (loop, (patch, uv)) in enumerate(zip(cycles.loops, projected)):
-        tri = _triangulate(uv, area, pi)
-        local = tri["triangles"]
-        inner = tri["vertices"][len(loop) :]
+        points, local = _triangulate(uv, area, pi)
+        inner = points[len(loop) :]
         ids = np.concatenate([loop, np.arange(count, count + len(inner))])
         count += len(inner)
         V.append(patch.origin + inner[:, :1] * patch.e1 + inner[:, 1:] * patch.e2)
         F.append(ids[local])
-        UV.append(tri["vertices"][local])
+        UV.append(points[local])
         owner.append(np.full(len(local), pi))
         patches.append(patch)
     return Tessellation(
@@ -131,7 +132,15 @@ def _project(X: np.ndarray, N: np.ndarray) -> tuple[Patch, np.ndarray]:
     mean_n = N.mean(0)
     length = np.linalg.norm(mean_n)
     normal = mean_n / length if length > 1e-9 else np.array([0.0, 0.0, 1.0])
-    e1, e2 = (e[0] for e in tangent_basis(normal))
+    # The frame follows the loop (towards its first vertex), not the coordinate axes, so that
+    # a rigid motion of the input moves the triangulation with it.
+    d = X[0] - origin
+    d -= (d @ normal) * normal
+    if np.linalg.norm(d) > 1e-12 * np.abs(X).max():
+        e1 = d / np.linalg.norm(d)
+        e2 = np.cross(normal, e1)
+    else:
+        e1, e2 = (e[0] for e in tangent_basis(normal))
     uv = (X - origin) @ np.stack([e1, e2], 1)
     ok = length > 1e-9 and _signed_area(uv) > 0 and not _self_intersects(uv)
     return Patch(origin, e1, e2, normal, not ok), uv
@@ -145,21 +154,32 @@ def _circle(X: np.ndarray) -> np.ndarray:
     return length / (2 * np.pi) * np.stack([np.cos(phi), np.sin(phi)], 1)
 
 
-def _triangulate(uv: np.ndarray, area: float, pi: int) -> dict:
+def _triangulate(uv: np.ndarray, area: float, pi: int) -> tuple[np.ndarray, np.ndarray]:
+    """Triangle's quality mesh of the polygon ``uv (k,2)``: ``(points (k+j,2), faces (t,3))``,
+    the ``k`` polygon vertices first (none added on the boundary).
+
+    Triangle's refinement is not continuous in its input: a rounding-level change of the
+    coordinates can change the mesh. So it is given the polygon in units of its RMS radius,
+    snapped to a grid of 2^-20 of it, and the area bound to six digits: a rotated, moved or
+    scaled network then yields bit-identical input and the same triangulation.
+    """
     k = len(uv)
+    scale = np.sqrt(np.mean(np.sum(uv**2, 1)))
+    unit = np.round(uv / scale * _SNAP) / _SNAP
     seg = np.stack([np.arange(k), (np.arange(k) + 1) % k], 1)
     # p: the polygon's inside only; q: quality; a: area bound; Y: no Steiner points on the
     # boundary, so both patches along a curve share its vertices; Q: quiet.
-    tri = triangle.triangulate({"vertices": uv, "segments": seg}, f"pq{MIN_ANGLE}a{area:.17g}YQ")
-    if "triangles" not in tri or len(tri["vertices"]) < k or not np.array_equal(tri["vertices"][:k], uv):
+    flags = f"pq{MIN_ANGLE}a{area / scale**2:.6g}YQ"
+    tri = triangle.triangulate({"vertices": unit, "segments": seg}, flags)
+    if "triangles" not in tri or len(tri["vertices"]) < k or not np.array_equal(tri["vertices"][:k], unit):
         raise NetworkError(f"Triangle could not triangulate patch {pi}; its boundary may overlap itself")
-    t = tri["triangles"]
-    P = tri["vertices"]
-    cross = np.cross(P[t[:, 1]] - P[t[:, 0]], P[t[:, 2]] - P[t[:, 0]])
+    P, t = tri["vertices"], tri["triangles"]
+    a, b = P[t[:, 1]] - P[t[:, 0]], P[t[:, 2]] - P[t[:, 0]]
+    cross = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
     if (cross <= 0).any():
         # Triangle's output is counter-clockwise; anything else is a degenerate patch.
         raise NetworkError(f"patch {pi} triangulated with {int((cross <= 0).sum())} inverted triangle(s)")
-    return tri
+    return P * scale, t
 
 
 def _signed_area(uv: np.ndarray) -> float:

@@ -1,7 +1,6 @@
 """Reading and writing .net curve networks and .obj/.off/.ply meshes (curvejax.io)."""
 
 import os
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,14 +10,7 @@ from curvejax.errors import FormatError, NetworkError, OptionError
 from curvejax.io import read_mesh, read_net, write_mesh, write_net
 from curvejax.network import Curve, CurveNetwork
 
-SHARED = Path(__file__).resolve().parents[1] / ".." / "shared"
-
-
-@pytest.fixture
-def shared():
-    if not SHARED.is_dir():
-        pytest.skip(f"{SHARED} (the shared data folder) is absent")
-    return SHARED
+# The `shared` fixture (the shared data folder) lives in conftest.py.
 
 
 # A square loop tagged as boundary, split by an open diagonal 0-4-2 that ends on its nodes.

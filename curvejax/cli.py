@@ -1,0 +1,147 @@
+"""The ``curvejax`` command line.
+
+    curvejax tessellate IN.net -o OUT.obj [--spacing H]        the planar patches, for a look
+    curvejax surface IN.net -o OUT.{obj,ply,off} [options]     the surface
+
+``--example sphere|torus`` replaces ``IN.net`` with a built-in network. A bad input prints one
+line ``error: ...`` on stderr and exits with status 2, leaving no output file behind.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import warnings
+from pathlib import Path
+
+from .errors import CurvejaxError, OptionError
+
+EXAMPLES = ("sphere", "torus")
+
+
+def _load(args):
+    from . import examples
+    from .io import read_net
+
+    if args.example:
+        return getattr(examples, args.example)()
+    return read_net(args.input)
+
+
+def _add_input(p: argparse.ArgumentParser):
+    p.add_argument("input", nargs="?", help="the curve network (.net)")
+    p.add_argument("--example", choices=EXAMPLES, help="a built-in network instead of a file")
+    p.add_argument("-o", "--output", required=True, help="output mesh (.obj, .ply or .off)")
+    p.add_argument("--spacing", type=float, default=None,
+                   help="resampling distance (default: the median input sample spacing)")
+
+
+def _check_input(args):
+    if bool(args.input) == bool(args.example):
+        raise OptionError("give either an input .net file or --example, not both or neither")
+
+
+def _check_outputs(*paths):
+    """Refuse, before any work, outputs that cannot be written."""
+    for path, suffixes in paths:
+        if path is None:
+            continue
+        if Path(path).suffix.lower() not in suffixes:
+            raise OptionError(f"{path}: the output must end in one of {', '.join(suffixes)}")
+        folder = Path(path).resolve().parent
+        if not folder.is_dir():
+            raise OptionError(f"{path}: the folder {folder} does not exist; create it first")
+
+
+def _tessellate(args):
+    from .io import MESH_FORMATS, write_mesh
+    from .pipeline import discretize
+
+    _check_input(args)
+    _check_outputs((args.output, MESH_FORMATS))
+    disc = discretize(_load(args), args.spacing)
+    V, F = disc.tessellation.flat_patches()
+    write_mesh(args.output, V, F)
+    t = disc.tessellation
+    print(f"{args.output}: {len(disc.cycles.loops)} patches, {t.n_constrained} curve vertices, "
+          f"{len(t.V0) - t.n_constrained} free, {len(t.F)} faces"
+          + (f"; patches {list(t.fallback)} folded and were embedded on a circle" if t.fallback else ""))
+
+
+def _surface(args):
+    from .io import MESH_FORMATS, write_mesh, write_text
+    from .pipeline import surface
+
+    _check_input(args)
+    _check_outputs((args.output, MESH_FORMATS), (args.stats, (".json",)), (args.render, (".png",)))
+    net = _load(args)
+    s = surface(net, spacing=args.spacing, method=args.method, solver=args.solver,
+                soft_weight=args.soft_weight, laplacian=args.laplacian, curvature=args.curvature,
+                energy=args.energy)
+    if args.render:
+        from .viz import render
+
+        render(args.render, s.vertices, s.faces,
+               curves=[net.points[c.indices] for c in net.curves], title=args.method)
+    if args.stats:
+        stats = {"input": args.input or f"example:{args.example}", "output": args.output, **s.stats()}
+        write_text(args.stats, json.dumps(stats, indent=2) + "\n")
+    write_mesh(args.output, s.vertices, s.faces)
+    print(f"{args.output}: {len(s.vertices)} vertices ({len(s.constrained)} on the curves), "
+          f"{len(s.faces)} faces, {sum(s.timings.values()):.2f} s")
+
+
+class _Parser(argparse.ArgumentParser):
+    """Usage errors as one line ``error: ...`` and status 2, like every other bad input."""
+
+    def error(self, message):
+        print(f"error: {self.prog}: {message} (see --help)", file=sys.stderr)
+        sys.exit(2)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from .curvature import CURVATURES
+    from .pipeline import DEFAULTS, LAPLACIANS, METHODS
+    from .solve import ENERGIES
+
+    parser = _Parser(prog="curvejax", description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("tessellate", help="the tessellated patches, each flat on its plane")
+    _add_input(p)
+    p.set_defaults(run=_tessellate)
+
+    p = sub.add_parser("surface", help="surface a curve network")
+    _add_input(p)
+    p.add_argument("--method", choices=METHODS, default=DEFAULTS["method"])
+    p.add_argument("--solver", choices=("auto", "direct", "cg"), default=DEFAULTS["solver"])
+    p.add_argument("--soft-weight", type=float, default=None,
+                   help="soft curve constraints with this weight (Section 4.5); default hard")
+    p.add_argument("--laplacian", choices=LAPLACIANS, default=DEFAULTS["laplacian"])
+    p.add_argument("--curvature", choices=CURVATURES, default=DEFAULTS["curvature"])
+    p.add_argument("--energy", choices=ENERGIES, default=DEFAULTS["energy"])
+    p.add_argument("--stats", help="write sizes, timings and options to this .json file")
+    p.add_argument("--render", help="write a picture of the surface to this .png file")
+    p.set_defaults(run=_surface)
+    return parser
+
+
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+    print(f"warning: {message}", file=sys.stderr)
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    warnings.showwarning = _one_line_warning
+    try:
+        args.run(args)
+    except CurvejaxError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,78 @@
+"""Formula (1) and its normalisation: an exact sphere with exact normals minimises energy (2)."""
+
+import gpytoolbox as gp
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import curvejax  # noqa: F401
+from curvejax.curvature import mean_curvature_vectors, scalar_curvature
+from curvejax.operators import LaplacianPattern, cotangent_laplacian, to_scipy, voronoi_areas
+from curvejax.solve import energy_matrices
+
+
+def _hvec(V, N, F):
+    n = len(V)
+    A = voronoi_areas(jnp.asarray(V[F]), jnp.asarray(F), n)
+    return np.asarray(mean_curvature_vectors(jnp.asarray(V), jnp.asarray(N), jnp.asarray(F), A, n))
+
+
+@pytest.mark.parametrize("radius", [1.0, 3.0])
+def test_formula1_halved_is_twice_mean_curvature(radius):
+    V, F = gp.icosphere(4)
+    N = V.copy()
+    h = _hvec(radius * V, N, F)
+    hn = np.einsum("ij,ij->i", h, N)
+    # hvec ~ 2 H n = (2/r) n
+    assert hn.mean() == pytest.approx(2 / radius, rel=1e-3)
+    assert hn.std() < 0.01 * 2 / radius
+    np.testing.assert_allclose(scalar_curvature(jnp.asarray(h), jnp.asarray(N), "norm"),
+                               np.linalg.norm(h, axis=1))
+
+
+def test_flat_and_concave_signs():
+    # A plane: zero curvature. The inside of a sphere (normals pointing in): signed h < 0,
+    # while the paper's |h| stays positive.
+    V, F = gp.icosphere(3)
+    Ninv = -V
+    h = _hvec(V, Ninv, F[:, ::-1])  # faces turned to agree with the inward normals
+    s = np.asarray(scalar_curvature(jnp.asarray(h), jnp.asarray(Ninv), "signed"))
+    u = np.asarray(scalar_curvature(jnp.asarray(h), jnp.asarray(Ninv), "norm"))
+    assert np.all(s < -1.5) and np.all(u > 1.5)  # -2 up to this coarse mesh's error
+    x, y = np.meshgrid(np.linspace(0, 1, 12), np.linspace(0, 1, 12))
+    P = np.c_[x.ravel(), y.ravel(), np.zeros(x.size)]
+    import scipy.spatial
+
+    Fp = scipy.spatial.Delaunay(P[:, :2]).simplices
+    hp = _hvec(P, np.tile([0, 0, 1.0], (len(P), 1)), Fp)
+    interior = (P[:, 0] > 0) & (P[:, 0] < 1) & (P[:, 1] > 0) & (P[:, 1] < 1)
+    assert np.abs(hp[interior]).max() < 1e-12
+
+
+def _solve_sphere(factor):
+    """Free vertices of an icosphere minimising (2) with h scaled by ``factor``; the curve-like
+    band vertices fixed. Returns the max distance of the free vertices to the sphere."""
+    V, F = gp.icosphere(4)
+    fixed = np.flatnonzero((np.abs(V) < 0.05).any(1))
+    free = np.setdiff1d(np.arange(len(V)), fixed)
+    n = len(V)
+    L = to_scipy(cotangent_laplacian(V[F], LaplacianPattern.of(F, n)))
+    M = np.asarray(voronoi_areas(jnp.asarray(V[F]), jnp.asarray(F), n))
+    h = factor * np.einsum("ij,ij->i", _hvec(V, V, F), V)
+    Q, G = energy_matrices(L, M, "area")
+    import scipy.sparse.linalg as sla
+
+    rhs = -(Q[free][:, fixed] @ V[fixed]) - (G @ (h[:, None] * V))[free]
+    Vf = sla.spsolve(Q[free][:, free].tocsc(), rhs)
+    return np.abs(np.linalg.norm(Vf, axis=1) - 1).max()
+
+
+def test_exact_sphere_is_a_minimiser():
+    err = {f: _solve_sphere(f) for f in (0.9, 1.0, 1.1, 2.0)}
+    # With the written normalisation the solve returns the sphere to discretisation error
+    # (measured 6.2e-4) ...
+    assert err[1.0] < 1e-3
+    # ... a 10% error in the factor is clearly worse (measured 1.7e-3, 1.5e-3), and formula (1)
+    # as printed, without the 1/2, far worse.
+    assert err[0.9] > 2 * err[1.0] and err[1.1] > 2 * err[1.0]
+    assert err[2.0] > 20 * err[1.0]

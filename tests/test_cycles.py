@@ -1,0 +1,238 @@
+"""Cycle tracing from the nodes' tangent planes (curvejax.cycles, paper Section 3.2)."""
+
+import numpy as np
+import pytest
+
+from curvejax import examples as ex
+from curvejax.cycles import find_cycles
+from curvejax.errors import NetworkError
+from curvejax.network import Curve, CurveNetwork
+from curvejax.resample import resample
+
+
+def traced(net, spacing):
+    rs = resample(net, spacing)
+    return rs, find_cycles(rs)
+
+
+def vector_area(X):
+    return 0.5 * np.cross(X, np.roll(X, -1, axis=0)).sum(0)
+
+
+def check_halfedge_usage(rs, cyc):
+    """Interior segments: both half-edges once each; boundary segments: exactly one of them."""
+    used = np.concatenate(cyc.halfedges)
+    count = np.bincount(used, minlength=2 * len(rs.segments))
+    for s, seg in enumerate(rs.segments):
+        if seg.boundary:
+            assert count[2 * s] + count[2 * s + 1] == 1, s
+        else:
+            assert count[2 * s] == 1 and count[2 * s + 1] == 1, s
+    # Consecutive half-edges meet: each ends where the next starts.
+    for he in cyc.halfedges:
+        for a, b in zip(he, np.roll(he, -1)):
+            sa, sb = rs.segments[a // 2], rs.segments[b // 2]
+            end_a = sa.end if a % 2 == 0 else sa.start
+            start_b = sb.start if b % 2 == 0 else sb.end
+            assert end_a == start_b
+
+
+def check_loops(rs, cyc):
+    """Each loop lists the cycle's vertices in order, no repeat, and turns counter-clockwise
+    around the normals (its vector area agrees with the mean normal)."""
+    for he, loop in zip(cyc.halfedges, cyc.loops):
+        assert len(loop) == sum(len(rs.segments[h // 2].vertices) - 1 for h in he)
+        assert len(np.unique(loop)) == len(loop)
+        steps = np.linalg.norm(rs.points[np.roll(loop, -1)] - rs.points[loop], axis=1)
+        assert steps.max() < 1.5 * rs.spacing  # neighbours along the curves
+        assert vector_area(rs.points[loop]) @ rs.normals[loop].mean(0) > 0
+
+
+# -- the examples --------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def sphere():
+    return traced(ex.sphere(), 0.1)
+
+
+def test_sphere_has_8_triangular_cycles(sphere):
+    rs, cyc = sphere
+    assert len(cyc.halfedges) == len(cyc.loops) == 8
+    assert [len(h) for h in cyc.halfedges] == [3] * 8
+    assert (cyc.n_nodes, cyc.n_segments) == (6, 12)
+    assert cyc.euler_characteristic == 2
+    check_halfedge_usage(rs, cyc)
+    check_loops(rs, cyc)
+
+
+def test_sphere_cycles_are_the_octants_outward(sphere):
+    rs, cyc = sphere
+    octants = set()
+    for he, loop in zip(cyc.halfedges, cyc.loops):
+        corners = rs.points[[rs.segments[h // 2].start if h % 2 == 0 else rs.segments[h // 2].end for h in he]]
+        # One node per axis: the corners are +-e_x, +-e_y, +-e_z in some order.
+        axes = np.argmax(np.abs(corners), axis=1)
+        assert sorted(axes.tolist()) == [0, 1, 2]
+        signs = tuple(int(np.sign(corners[np.flatnonzero(axes == k)[0], k])) for k in range(3))
+        octants.add(signs)
+        # Counter-clockwise seen from outside: the vector area points out of the octant.
+        X = rs.points[loop]
+        assert vector_area(X) @ X.mean(0) > 0
+        assert np.all(np.sign(X.mean(0)) == signs)
+    assert len(octants) == 8
+
+
+@pytest.mark.parametrize("grid, spacing", [((4, 4), ex.TORUS_SPACING), ((6, 3), 0.3), ((3, 5), 0.4)])
+def test_torus_grid_cells(grid, spacing):
+    net = ex.torus(grid=grid, spacing=spacing)
+    rs, cyc = traced(net, spacing)
+    nu, nv = grid
+    assert len(cyc.loops) == nu * nv
+    assert [len(h) for h in cyc.halfedges] == [4] * (nu * nv)
+    assert (cyc.n_nodes, cyc.n_segments) == (nu * nv, 2 * nu * nv)
+    assert cyc.euler_characteristic == 0
+    check_halfedge_usage(rs, cyc)
+    check_loops(rs, cyc)
+    # Each cycle is one grid cell: its nodes span one step in u and one step in v.
+    cells = set()
+    for he in cyc.halfedges:
+        nodes = [rs.segments[h // 2].start if h % 2 == 0 else rs.segments[h // 2].end for h in he]
+        X = rs.points[nodes]
+        u = np.round(np.arctan2(X[:, 1], X[:, 0]) / (2 * np.pi / nu)).astype(int) % nu
+        v = np.round(np.arctan2(X[:, 2], np.hypot(X[:, 0], X[:, 1]) - 4.0) / (2 * np.pi / nv)).astype(int) % nv
+        assert len(set(u.tolist())) == 2 and len(set(v.tolist())) == 2
+        iu = min(u) if (max(u) - min(u)) == 1 else max(u)  # the cell's first meridian (wrapping)
+        iv = min(v) if (max(v) - min(v)) == 1 else max(v)
+        cells.add((int(iu), int(iv)))
+    assert len(cells) == nu * nv
+
+
+def test_lilium_is_a_disc_of_4_patches(lilium):
+    rs, cyc = traced(lilium, 0.08)
+    assert len(cyc.loops) == 4
+    assert cyc.euler_characteristic == 1
+    assert [len(h) for h in cyc.halfedges] == [3] * 4
+    check_halfedge_usage(rs, cyc)
+    check_loops(rs, cyc)
+    boundary = [s for s, seg in enumerate(rs.segments) if seg.boundary]
+    interior = [s for s, seg in enumerate(rs.segments) if not seg.boundary]
+    assert len(boundary) == 4 and len(interior) == 4  # the loop cut at 4 nodes; 2 curves cut in 2
+    # Every boundary segment is on exactly one cycle, every interior one on two.
+    on = [set(np.asarray(h) // 2) for h in cyc.halfedges]
+    assert all(sum(s in o for o in on) == 1 for s in boundary)
+    assert all(sum(s in o for o in on) == 2 for s in interior)
+
+
+def test_perturbed_normals_trace_the_same_cycles():
+    net = ex.sphere(spacing=0.1)
+    _, a = traced(net, 0.1)
+    _, b = traced(ex.perturb_normals(net, 15, seed=1), 0.1)
+    assert [h.tolist() for h in a.halfedges] == [h.tolist() for h in b.halfedges]
+
+
+# -- a lone boundary circle: one node, one segment -----------------------------------------
+
+
+def circle_net(boundary, k=40, normal_sign=1.0):
+    t = 2 * np.pi * np.arange(k) / k
+    P = np.stack([np.cos(t), np.sin(t), 0 * t], 1)
+    N = np.tile([0.0, 0.0, normal_sign], (k, 1))
+    return CurveNetwork(P, N, [Curve(np.r_[np.arange(k), 0], boundary=boundary)])
+
+
+@pytest.mark.parametrize("normal_sign", [1.0, -1.0])
+def test_lone_boundary_circle_is_one_disc(normal_sign):
+    rs, cyc = traced(circle_net(True, normal_sign=normal_sign), 0.1)
+    assert len(cyc.loops) == 1 and cyc.euler_characteristic == 1
+    check_halfedge_usage(rs, cyc)
+    check_loops(rs, cyc)
+    # Counter-clockwise around the normal: +z normals keep half-edge 0 (the curve's own
+    # counter-clockwise direction), -z normals its twin.
+    assert cyc.halfedges[0].tolist() == ([0] if normal_sign > 0 else [1])
+
+
+def test_lone_interior_circle_is_two_discs():
+    """Untagged, the circle bounds a patch on each side: two one-segment cycles, a sphere."""
+    rs, cyc = traced(circle_net(False), 0.1)
+    assert [h.tolist() for h in cyc.halfedges] == [[0], [1]]
+    assert cyc.euler_characteristic == 2
+    check_halfedge_usage(rs, cyc)
+
+
+def test_untagged_lilium_boundary_closes_a_fifth_patch(lilium):
+    """Without its boundary tag the lilium's rim is an interior curve: it then bounds a fifth
+    patch (the lid), and the network is a sphere."""
+    untagged = CurveNetwork(lilium.points, lilium.normals, [Curve(c.indices) for c in lilium.curves])
+    rs, cyc = traced(untagged, 0.1)
+    assert len(cyc.loops) == 5 and cyc.euler_characteristic == 2
+    assert sorted(len(h) for h in cyc.halfedges) == [3, 3, 3, 3, 4]
+    check_halfedge_usage(rs, cyc)
+
+
+@pytest.mark.parametrize("curve", [1, 2])
+def test_interior_curve_tagged_boundary_is_reported(lilium, curve):
+    tagged = CurveNetwork(lilium.points, lilium.normals,
+                          [Curve(c.indices, boundary=i in (0, curve)) for i, c in enumerate(lilium.curves)])
+    with pytest.raises(NetworkError, match=rf"a boundary segment of curve {curve} .* borders 2 patch\(es\) "
+                                           r"instead of 1; tag every curve"):
+        traced(tagged, 0.1)
+
+
+def test_bridge_between_two_loops_has_the_same_patch_on_both_sides():
+    """Two boundary squares joined by a straight curve: that curve is not between two patches."""
+    def square(x0, k0):
+        s = np.linspace(0, 1, 5)[:-1]
+        P = np.concatenate([np.stack([s, 0 * s], 1), np.stack([1 + 0 * s, s], 1),
+                            np.stack([1 - s, 1 + 0 * s], 1), np.stack([0 * s, 1 - s], 1)])
+        P = np.c_[P[:, 0] + x0, P[:, 1], 0 * P[:, 0]]
+        return P, Curve(np.r_[np.arange(16), 0] + k0, boundary=True)
+
+    Pa, a = square(0.0, 0)
+    Pb, b = square(2.0, 16)
+    bridge = np.array([[1.25, 0.5, 0], [1.5, 0.5, 0], [1.75, 0.5, 0]])
+    P = np.concatenate([Pa, Pb, bridge])
+    N = np.tile([0.0, 0.0, 1.0], (len(P), 1))
+    # Point 6 is (1, 0.5) on square a, point 16 + 14 is (2, 0.5) on square b.
+    net = CurveNetwork(P, N, [a, b, Curve([6, 32, 33, 34, 30])])
+    with pytest.raises(NetworkError, match=r"has the same patch on both sides"):
+        traced(net, 0.1)
+
+
+# -- ambiguous nodes -----------------------------------------------------------------------
+
+
+def lens(tilt_deg, k=20):
+    """Nodes A = 0 and B = (1,1,0) joined by a quarter circle (tangent +x at A) and by the
+    parabola y = x^2 (tangent +x at A) bent down by about ``tilt_deg`` degrees at A."""
+    t = np.linspace(0, np.pi / 2, k)
+    arc = np.stack([np.sin(t), 1 - np.cos(t), 0 * t], 1)
+    x = np.linspace(0, 1, k)
+    par = np.stack([x, x**2 - np.tan(np.deg2rad(tilt_deg)) * x * (1 - x), 0 * x], 1)
+    P = np.concatenate([arc, par[1:-1]])
+    ia = np.arange(k)
+    ib = np.r_[0, np.arange(k, len(P)), k - 1]
+    return CurveNetwork(P, np.tile([0.0, 0.0, 1.0], (len(P), 1)), [Curve(ia), Curve(ib)])
+
+
+@pytest.mark.parametrize("tilt", [0.0, 0.2])
+def test_curves_leaving_in_the_same_direction_are_ambiguous(tilt):
+    with pytest.raises(NetworkError, match=r"at node 0, curves [01] and [01] leave in the same direction .*ambiguous"):
+        traced(lens(tilt), 0.05)
+
+
+def test_curves_leaving_apart_make_a_lens_with_two_faces():
+    """The same lens opened to 5 degrees at A: two cycles (its two sides), a sphere."""
+    rs, cyc = traced(lens(5.0), 0.05)
+    assert [len(h) for h in cyc.halfedges] == [2, 2]
+    assert cyc.euler_characteristic == 2
+    check_halfedge_usage(rs, cyc)
+
+
+def test_curve_along_the_node_normal():
+    net = lens(5.0)
+    rs = resample(net, 0.05)
+    N = net.normals.copy()
+    N[0] = rs.segments[0].start_tangent  # curve 0 leaves A along A's normal; n.n' = 0 is no flip
+    with pytest.raises(NetworkError, match=r"curve 0 leaves node 0 along the node's normal"):
+        traced(net.with_normals(N), 0.05)

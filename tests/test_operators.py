@@ -1,0 +1,63 @@
+"""Cotangent Laplacian and mixed-Voronoi mass against libigl, and their closed-form behaviour."""
+
+import gpytoolbox as gp
+import igl
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import curvejax  # noqa: F401  (float64)
+from curvejax.operators import LaplacianPattern, cotangent_laplacian, to_scipy, voronoi_areas
+
+
+@pytest.fixture(scope="module")
+def jittered_sphere():
+    V, F = gp.icosphere(3)
+    rng = np.random.default_rng(0)
+    return V + 0.03 * rng.standard_normal(V.shape), F.astype(np.int64)
+
+
+def test_laplacian_matches_igl(jittered_sphere):
+    V, F = jittered_sphere
+    L = to_scipy(cotangent_laplacian(V[F], LaplacianPattern.of(F, len(V))))
+    Li = igl.cotmatrix(V, F)
+    assert abs(L - Li).max() <= 1e-12 * abs(Li).max()
+    assert abs(L - L.T).max() == 0  # symmetric by construction
+    assert np.abs(L @ np.ones(len(V))).max() < 1e-12  # rows sum to zero
+
+
+def test_mass_matches_igl_voronoi(jittered_sphere):
+    V, F = jittered_sphere
+    M = np.asarray(voronoi_areas(jnp.asarray(V[F]), jnp.asarray(F), len(V)))
+    Mi = igl.massmatrix(V, F, igl.MASSMATRIX_TYPE_VORONOI).diagonal()
+    np.testing.assert_allclose(M, Mi, rtol=1e-12)
+    # mixed Voronoi areas tile the surface exactly
+    area = 0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1)
+    assert M.sum() == pytest.approx(area.sum(), rel=1e-12)
+
+
+def test_planar_corners_give_same_weights_as_3d():
+    # Weights depend only on the triangles' shapes: 2D corner coordinates of a planar mesh
+    # and the same mesh embedded (rotated) in 3D give the same L and M.
+    rng = np.random.default_rng(1)
+    P = rng.uniform(size=(60, 2))
+    import scipy.spatial
+
+    F = scipy.spatial.Delaunay(P).simplices.astype(np.int64)
+    R, _ = np.linalg.qr(rng.standard_normal((3, 3)))
+    V = np.c_[P, np.zeros(len(P))] @ R.T
+    pat = LaplacianPattern.of(F, len(P))
+    L2, L3 = (to_scipy(cotangent_laplacian(C, pat)) for C in (P[F], V[F]))
+    assert abs(L2 - L3).max() < 1e-12
+    M2, M3 = (np.asarray(voronoi_areas(jnp.asarray(C), jnp.asarray(F), len(P))) for C in (P[F], V[F]))
+    np.testing.assert_allclose(M2, M3, rtol=1e-12)
+
+
+def test_laplacian_of_position_on_sphere_is_minus_two_normal():
+    # L x ~ -2 H n with H = 1/r: on a sphere of radius 2, M^-1 L_s x . n ~ -1.
+    V, F = gp.icosphere(4)
+    V = 2 * V
+    L = to_scipy(cotangent_laplacian(V[F], LaplacianPattern.of(F, len(V))))
+    M = np.asarray(voronoi_areas(jnp.asarray(V[F]), jnp.asarray(F), len(V)))
+    lap_n = np.einsum("ij,ij->i", (L @ V) / M[:, None], V / 2)
+    assert np.median(lap_n) == pytest.approx(-1.0, rel=1e-3)

@@ -1,0 +1,267 @@
+"""Segments, cubic-spline resampling and the sparse map S (curvejax.resample, paper Section 3.3).
+
+Measured on this code (seed 0 examples): the resampled sphere points lie on the unit sphere to
+3.1e-7 (input spacing 0.0255), the torus points on the torus to 1.25e-5 and their normals within
+5.1e-6 of the exact ones (input spacing 0.114): cubic-spline accuracy, ~ gap^4 curvature^3.
+"""
+
+import re
+import time
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from curvejax import examples as ex
+from curvejax.errors import OptionError
+from curvejax.network import Curve, CurveNetwork
+from curvejax.pipeline import discretize
+from curvejax.resample import MAX_VERTICES, resample
+
+TABLE1_SPACING = 0.0255
+
+
+@pytest.fixture(scope="module")
+def sphere():
+    return ex.sphere()
+
+
+@pytest.fixture(scope="module")
+def sphere_rs(sphere):
+    return resample(sphere, TABLE1_SPACING)
+
+
+@pytest.fixture(scope="module")
+def torus():
+    return ex.torus()
+
+
+@pytest.fixture(scope="module")
+def torus_rs(torus):
+    return resample(torus, ex.TORUS_SPACING)
+
+
+def torus_distance(X, R=4.0, r=2.0):
+    """Signed distance to the torus ``(R - sqrt(x^2+y^2))^2 + z^2 = r^2``."""
+    return np.hypot(R - np.hypot(X[:, 0], X[:, 1]), X[:, 2]) - r
+
+
+def torus_normal(X, R=4.0):
+    rho = np.hypot(X[:, 0], X[:, 1])
+    d = X - np.stack([R * X[:, 0] / rho, R * X[:, 1] / rho, 0 * rho], 1)
+    return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def normalize(X):
+    return X / np.linalg.norm(X, axis=1, keepdims=True)
+
+
+def segment_gaps(rs, seg):
+    return np.linalg.norm(np.diff(rs.points[seg.vertices], axis=0), axis=1)
+
+
+# -- structure -----------------------------------------------------------------------------
+
+
+def test_sphere_has_table_1s_738_curve_vertices(sphere_rs):
+    assert len(sphere_rs.points) == 738
+    assert sphere_rs.n_nodes == 6
+    assert len(sphere_rs.segments) == 12
+    # 12 quarter circles of length pi/2, each round((pi/2)/h) = 62 intervals.
+    assert [len(s.vertices) - 1 for s in sphere_rs.segments] == [round(np.pi / 2 / TABLE1_SPACING)] * 12
+
+
+def test_torus_intervals_per_segment_are_rounded_arc_over_spacing(torus_rs):
+    h = ex.TORUS_SPACING
+    meridian = 2 * np.pi * 2.0 / 4  # a quarter of a circle of radius r = 2
+    parallels = [2 * np.pi * (4.0 + 2.0 * np.cos(v)) / 4 for v in np.pi / 2 * np.arange(4)]
+    want = [round(meridian / h)] * 16 + [round(a / h) for a in parallels for _ in range(4)]
+    assert [len(s.vertices) - 1 for s in torus_rs.segments] == want  # 28 and 83, 55, 28, 55
+    assert len(torus_rs.points) == 16 + sum(w - 1 for w in want) == 1316
+
+
+def test_nodes_first_and_exactly_at_their_input_positions(sphere, sphere_rs):
+    rs = sphere_rs
+    assert np.array_equal(rs.node_points, sphere.nodes)
+    assert np.array_equal(rs.points[: rs.n_nodes], sphere.points[rs.node_points])  # bitwise
+    assert np.array_equal(rs.normals[: rs.n_nodes], sphere.normals[rs.node_points])
+    vid = {int(p): i for i, p in enumerate(rs.node_points)}
+    for s in rs.segments:
+        assert s.start == vid[int(s.samples[0])] and s.end == vid[int(s.samples[-1])]
+        # Interior vertices are numbered after the nodes, consecutively per segment.
+        assert np.all(s.vertices[1:-1] >= rs.n_nodes)
+        assert np.array_equal(np.diff(s.vertices[1:-1]), np.ones(len(s.vertices) - 3, dtype=int))
+    # Every curve vertex is in exactly one segment's interior or is a node.
+    inner = np.concatenate([s.vertices[1:-1] for s in rs.segments])
+    assert np.array_equal(np.sort(inner), np.arange(rs.n_nodes, len(rs.points)))
+
+
+def test_segments_follow_their_curves(sphere, sphere_rs):
+    for s in sphere_rs.segments:
+        c = sphere.curves[s.curve]
+        assert not s.boundary
+        body = list(c.indices[:-1])
+        i = body.index(int(s.samples[0]))
+        # The samples are a consecutive run of the (closed) curve.
+        assert s.samples.tolist() == [body[(i + j) % len(body)] for j in range(len(s.samples))]
+    assert [s.curve for s in sphere_rs.segments] == [0] * 4 + [1] * 4 + [2] * 4
+
+
+# -- geometry on the sphere ----------------------------------------------------------------
+
+
+def test_sphere_points_on_the_sphere_to_spline_accuracy(sphere_rs):
+    dev = np.abs(np.linalg.norm(sphere_rs.points, axis=1) - 1).max()
+    assert dev < 5e-7  # measured 3.1e-7
+    assert dev > 1e-9  # a spline, not the circle itself: the check can see errors
+
+
+def test_sphere_normals_unit_and_exact(sphere_rs):
+    N = sphere_rs.normals
+    assert np.abs(np.linalg.norm(N, axis=1) - 1).max() < 1e-15
+    assert np.abs(N - normalize(sphere_rs.points)).max() < 1e-6
+
+
+def test_sphere_spacing_uniform_along_each_segment(sphere_rs):
+    for s in sphere_rs.segments:
+        g = segment_gaps(sphere_rs, s)
+        assert g.max() / g.min() < 1 + 1e-4  # measured 1 + 2.4e-6
+        # The chord of an arc pi/2 / n of the unit circle.
+        n = len(g)
+        np.testing.assert_allclose(g, 2 * np.sin(np.pi / 4 / n), rtol=1e-5)
+
+
+def test_sphere_segment_tangents(sphere_rs):
+    """On a great circle from node a to node b (orthogonal unit vectors), the tangent leaving
+    a is b, the one leaving b (back into the segment) is a."""
+    for s in sphere_rs.segments:
+        a, b = sphere_rs.points[s.start], sphere_rs.points[s.end]
+        assert np.linalg.norm(s.start_tangent - b) < 1e-4  # measured 1.9e-5
+        assert np.linalg.norm(s.end_tangent - a) < 1e-4
+        assert abs(np.linalg.norm(s.start_tangent) - 1) < 1e-15
+
+
+# -- the sparse map S ----------------------------------------------------------------------
+
+
+def test_S_maps_points_and_is_a_partition_of_unity(sphere, sphere_rs):
+    S = sphere_rs.S
+    assert sp.issparse(S) and S.shape == (738, len(sphere.points))
+    assert np.array_equal(S @ sphere.points, sphere_rs.points)
+    assert np.abs(np.asarray(S.sum(axis=1)).ravel() - 1).max() < 1e-12
+    # Node rows are exactly unit rows.
+    nodes = S[: sphere_rs.n_nodes].toarray()
+    assert np.array_equal(nodes, np.eye(len(sphere.points))[sphere.nodes])
+
+
+def test_S_rows_use_their_segments_samples_only(sphere_rs):
+    S = sphere_rs.S.tocsr()
+    for s in sphere_rs.segments:
+        for v in s.vertices[1:-1]:
+            cols = S.indices[S.indptr[v] : S.indptr[v + 1]]
+            assert set(cols.tolist()) <= set(s.samples.tolist())
+
+
+def test_S_is_linear_in_the_normals(sphere, sphere_rs):
+    """Perturbed normals resample through the same S: normalize(S @ n) is the result."""
+    bent = ex.perturb_normals(sphere, 15, seed=2)
+    rs = resample(bent, TABLE1_SPACING)
+    assert (rs.S != sphere_rs.S).nnz == 0  # S depends on the positions only
+    assert np.array_equal(rs.points, sphere_rs.points)
+    np.testing.assert_array_equal(rs.normals, normalize(sphere_rs.S @ bent.normals))
+    assert np.abs(np.linalg.norm(rs.normals, axis=1) - 1).max() < 1e-15
+    # Linearity before normalisation: S(a n1 + b n2) = a S n1 + b S n2.
+    n1, n2 = sphere.normals, bent.normals
+    np.testing.assert_allclose(sphere_rs.S @ (2 * n1 - 3 * n2), 2 * (sphere_rs.S @ n1) - 3 * (sphere_rs.S @ n2),
+                               rtol=0, atol=1e-13)
+
+
+# -- the torus -----------------------------------------------------------------------------
+
+
+def test_torus_points_on_the_torus_to_spline_accuracy(torus_rs):
+    d = np.abs(torus_distance(torus_rs.points)).max()
+    assert d < 2e-5  # measured 1.25e-5
+    assert d > 1e-8
+
+
+def test_torus_normals_unit_and_exact(torus_rs):
+    N = torus_rs.normals
+    assert np.abs(np.linalg.norm(N, axis=1) - 1).max() < 1e-15
+    assert np.abs(N - torus_normal(torus_rs.points)).max() < 1e-5  # measured 5.1e-6
+
+
+def test_torus_spacing_uniform_and_S(torus, torus_rs):
+    for s in torus_rs.segments:
+        g = segment_gaps(torus_rs, s)
+        assert g.max() / g.min() < 1 + 1e-4  # measured 1 + 7.9e-6
+    S = torus_rs.S
+    assert np.array_equal(S @ torus.points, torus_rs.points)
+    np.testing.assert_array_equal(torus_rs.normals, normalize(S @ torus.normals))
+    assert np.abs(np.asarray(S.sum(axis=1)).ravel() - 1).max() < 1e-12
+
+
+def test_coarser_spacing_keeps_the_geometry(sphere):
+    rs = resample(sphere, 0.1)
+    assert len(rs.points) == 6 + 12 * (round(np.pi / 2 / 0.1) - 1)
+    assert np.abs(np.linalg.norm(rs.points, axis=1) - 1).max() < 5e-7
+
+
+# -- a lone circle: one node, periodic spline ----------------------------------------------
+
+
+def lone_circle(k=48, seed=0, boundary=True):
+    rng = np.random.default_rng(seed)
+    gaps = np.exp(0.3 * rng.standard_normal(k))
+    t = 2 * np.pi * np.concatenate([[0.0], np.cumsum(gaps)[:-1]]) / gaps.sum()
+    P = np.stack([np.cos(t), np.sin(t), 0 * t], 1)
+    N = np.tile([0.0, 0.0, 1.0], (k, 1))
+    return CurveNetwork(P, N, [Curve(np.r_[np.arange(k), 0], boundary=boundary)])
+
+
+def test_lone_circle_resamples_periodically():
+    net = lone_circle()
+    rs = resample(net, 0.05)
+    assert rs.n_nodes == 1 and len(rs.segments) == 1
+    s = rs.segments[0]
+    assert s.start == s.end == 0
+    assert len(rs.points) == round(2 * np.pi / 0.05)  # 126 intervals, the node once
+    r = np.hypot(rs.points[:, 0], rs.points[:, 1])
+    # Measured 1.43e-5 (in the largest input gap, 0.22 rad, which ends at the node); a
+    # not-a-knot spline through the same samples is off by 6.8e-5 there.
+    assert np.abs(r - 1).max() < 3e-5
+    assert np.abs(rs.points[:, 2]).max() == 0
+    # Periodic: the curve leaves the node exactly opposite to where it arrives (C1 at the node),
+    # along the circle's tangent there, (0, 1, 0).
+    assert np.linalg.norm(s.start_tangent + s.end_tangent) < 1e-12
+    assert np.linalg.norm(s.start_tangent - [0, 1, 0]) < 5e-4  # measured 1.2e-4
+    g = segment_gaps(rs, s)
+    assert g.max() / g.min() < 1 + 1e-4
+
+
+# -- bad spacings and the oversize guard ---------------------------------------------------
+
+
+@pytest.mark.parametrize("spacing", [0.0, -0.1, np.nan, np.inf])
+def test_bad_spacing(sphere, spacing):
+    with pytest.raises(OptionError, match="spacing must be a positive number"):
+        resample(sphere, spacing)
+
+
+def test_oversize_guard_is_quick_and_suggests_a_spacing(sphere):
+    t = time.perf_counter()
+    with pytest.raises(OptionError) as e:
+        resample(sphere, 1e-5)
+    assert time.perf_counter() - t < 1.0
+    m = re.search(r"use a spacing of ([0-9.e+-]+) or more", str(e.value))
+    assert m, str(e.value)
+    suggested = float(m.group(1))
+    length = sum(np.linalg.norm(np.diff(sphere.points[c.indices], axis=0), axis=1).sum() for c in sphere.curves)
+    assert length == pytest.approx(6 * np.pi, rel=1e-3)
+    # The suggestion is (to its 3 digits) the smallest spacing the guard lets through.
+    assert length / (suggested * 1.01) <= MAX_VERTICES / 8 < length / (suggested * 0.99)
+    # discretize stops at the same guard, before building anything.
+    t = time.perf_counter()
+    with pytest.raises(OptionError, match="use a spacing of"):
+        discretize(sphere, 1e-5)
+    assert time.perf_counter() - t < 1.0

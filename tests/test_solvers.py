@@ -1,0 +1,67 @@
+"""The direct and CG back ends: agreement, differentiability, vmap, failure."""
+
+import gpytoolbox as gp
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import curvejax  # noqa: F401
+from curvejax.errors import SolveError
+from curvejax.operators import LaplacianPattern, cotangent_laplacian, to_scipy, voronoi_areas
+from curvejax.propagate import biharmonic_matrix, split
+from curvejax.solvers import check_converged, solve, spd_system
+
+
+@pytest.fixture(scope="module")
+def biharmonic_block():
+    V, F = gp.icosphere(3)
+    n = len(V)
+    L = to_scipy(cotangent_laplacian(V[F], LaplacianPattern.of(F, n)))
+    M = np.asarray(voronoi_areas(jnp.asarray(V[F]), jnp.asarray(F), n))
+    A, _ = split(biharmonic_matrix(L, M), 40)
+    return A
+
+
+def test_direct_and_cg_agree(biharmonic_block):
+    keep = []
+    direct, cg = (spd_system(biharmonic_block, b, keep) for b in ("direct", "cg"))
+    b = jnp.asarray(np.random.default_rng(0).standard_normal((biharmonic_block.shape[0], 3)))
+    x1, x2 = solve(direct, b), solve(cg, b)
+    assert np.abs(biharmonic_block @ np.asarray(x1) - b).max() < 1e-9 * np.abs(b).max()
+    assert jnp.linalg.norm(x1 - x2) <= 1e-8 * jnp.linalg.norm(x1)
+
+
+@pytest.mark.parametrize("backend", ["direct", "cg"])
+def test_gradient_is_one_more_solve(biharmonic_block, backend):
+    keep = []
+    s = spd_system(biharmonic_block, backend, keep)
+    rng = np.random.default_rng(1)
+    u = biharmonic_block.shape[0]
+    w = jnp.asarray(rng.standard_normal((u, 3)))
+    b = jnp.asarray(rng.standard_normal((u, 3)))
+    g = jax.grad(lambda b: jnp.sum(w * solve(s, b)))(b)
+    # d/db <w, A^-1 b> = A^-T w = A^-1 w
+    expected = np.linalg.solve(biharmonic_block.toarray(), np.asarray(w))
+    assert np.abs(g - expected).max() <= 1e-8 * np.abs(expected).max()
+    jf = jax.jit(jax.jvp, static_argnums=0)(lambda b: solve(s, b), (b,), (w,))[1]
+    assert np.abs(jf - expected).max() <= 1e-8 * np.abs(expected).max()
+
+
+@pytest.mark.parametrize("backend", ["direct", "cg"])
+def test_vmap_matches_loop(biharmonic_block, backend):
+    keep = []
+    s = spd_system(biharmonic_block, backend, keep)
+    B = jnp.asarray(np.random.default_rng(2).standard_normal((4, biharmonic_block.shape[0], 3)))
+    batched = jax.jit(jax.vmap(lambda b: solve(s, b)))(B)
+    loop = jnp.stack([solve(s, b) for b in B])
+    assert jnp.abs(batched - loop).max() <= 1e-9 * jnp.abs(loop).max()
+
+
+def test_cg_not_converged_raises(biharmonic_block):
+    keep = []
+    s = spd_system(biharmonic_block, "cg", keep, max_steps=5)
+    b = jnp.ones((biharmonic_block.shape[0], 3))
+    x = solve(s, b)
+    with pytest.raises(SolveError, match="did not converge.*5 iterations"):
+        check_converged(s, x, b, "test")

@@ -1,0 +1,370 @@
+"""Per-patch Triangle meshes merged into one mesh (curvejax.tessellate, paper Section 3.3).
+
+Measured on this code: Table 1's sphere (spacing 0.0255) has 738 constrained and 19613 free
+vertices (paper: 738 / 19545); its mean free-to-free edge is 1.004 h.
+"""
+
+import re
+import time
+
+import numpy as np
+import pytest
+
+from curvejax import examples as ex
+from curvejax.cycles import find_cycles
+from curvejax.errors import OptionError
+from curvejax.network import Curve, CurveNetwork
+from curvejax.pipeline import discretize
+from curvejax.resample import MAX_VERTICES, resample
+from curvejax.tessellate import _circle, _project, _self_intersects, _signed_area, tessellate
+
+TABLE1_SPACING = 0.0255
+
+
+@pytest.fixture(scope="module")
+def sphere():
+    return discretize(ex.sphere(), 0.08)
+
+
+@pytest.fixture(scope="module")
+def torus():
+    return discretize(ex.torus(), 0.3)
+
+
+@pytest.fixture(scope="module")
+def torus63():
+    return discretize(ex.torus(grid=(6, 3), spacing=0.3), 0.3)
+
+
+@pytest.fixture(scope="module")
+def lily(lilium):
+    return discretize(lilium, 0.06)
+
+
+@pytest.fixture(params=["sphere", "torus", "torus63", "lily"])
+def disc(request):
+    return request.getfixturevalue(request.param)
+
+
+# -- helpers -------------------------------------------------------------------------------
+
+
+def directed_edges(F):
+    return np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+
+
+def edge_counts(F):
+    """``{(a, b): count}`` of the directed edges of ``F``."""
+    e, k = np.unique(directed_edges(F), axis=0, return_counts=True)
+    return {(int(a), int(b)): int(c) for (a, b), c in zip(e, k)}
+
+
+def boundary_edges(F):
+    """The directed edges whose twin is not in ``F``."""
+    d = edge_counts(F)
+    return {e for e in d if (e[1], e[0]) not in d}
+
+
+def check_oriented_manifold(F, n_vertices):
+    d = edge_counts(F)
+    assert max(d.values()) == 1, "a directed edge used twice: faces disagree in orientation"
+    und = np.unique(np.sort(directed_edges(F), axis=1), axis=0, return_counts=True)[1]
+    assert und.max() <= 2, "an edge in three or more faces"
+    assert np.all(F >= 0) and np.all(F < n_vertices)
+    assert len(np.unique(F)) == n_vertices, "unused vertices"
+    assert np.all((F[:, 0] != F[:, 1]) & (F[:, 1] != F[:, 2]) & (F[:, 2] != F[:, 0]))
+    n_edges = len(und)
+    return n_vertices - n_edges + len(F)  # Euler characteristic
+
+
+def segment_edges(rs, boundary):
+    out = set()
+    for s in rs.segments:
+        if s.boundary == boundary:
+            v = s.vertices
+            out |= {(int(a), int(b)) for a, b in zip(v[:-1], v[1:])}
+    return out
+
+
+def undirected(edges):
+    return {tuple(sorted(e)) for e in edges}
+
+
+# -- topology ------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name, chi", [("sphere", 2), ("torus", 0), ("torus63", 0), ("lily", 1)])
+def test_mesh_is_an_oriented_manifold(request, name, chi):
+    d = request.getfixturevalue(name)
+    t = d.tessellation
+    assert check_oriented_manifold(t.F, len(t.V0)) == chi
+    assert d.cycles.euler_characteristic == chi
+
+
+@pytest.mark.parametrize("name", ["sphere", "torus", "torus63"])
+def test_closed_examples_have_no_boundary_edges(request, name):
+    assert boundary_edges(request.getfixturevalue(name).tessellation.F) == set()
+
+
+def test_lilium_boundary_edges_are_its_tagged_curve(lily):
+    rs, t = lily.resampling, lily.tessellation
+    b = boundary_edges(t.F)
+    assert len(b) > 0
+    assert undirected(b) == undirected(segment_edges(rs, boundary=True))
+    # Only curve 0 is tagged as boundary.
+    assert {s.curve for s in rs.segments if s.boundary} == {0}
+
+
+def test_constrained_vertices_are_the_curve_points(disc):
+    rs, t = disc.resampling, disc.tessellation
+    assert t.n_constrained == len(rs.points)
+    assert np.array_equal(t.V0[: t.n_constrained], rs.points)  # bitwise
+    assert np.array_equal(t.constrained, np.arange(len(rs.points)))
+    # Every curve edge is a mesh edge.
+    mesh = undirected(directed_edges(t.F).tolist())
+    assert undirected(segment_edges(rs, True) | segment_edges(rs, False)) <= mesh
+
+
+def test_patches_share_exactly_the_curve_vertices(disc):
+    rs, t = disc.resampling, disc.tessellation
+    patches_of = [set() for _ in range(len(t.V0))]
+    for f, p in zip(t.F, t.face_patch):
+        for v in f:
+            patches_of[v].add(int(p))
+    shared = {v for v, s in enumerate(patches_of) if len(s) >= 2}
+    interior_curve = set(np.concatenate([s.vertices for s in rs.segments if not s.boundary]).tolist())
+    assert shared == interior_curve
+    # Each patch's curve vertices are exactly its cycle's loop, the free ones its own.
+    for p, loop in enumerate(disc.cycles.loops):
+        used = np.unique(t.F[t.face_patch == p])
+        assert np.array_equal(used[used < t.n_constrained], np.sort(loop))
+
+
+def test_patch_boundaries_run_along_their_cycles(disc):
+    """The faces of each patch are counter-clockwise as its loop is: the patch's boundary edges
+    are the loop's edges in the loop's direction (so faces agree with the normals)."""
+    for p, loop in enumerate(disc.cycles.loops):
+        F = disc.tessellation.F[disc.tessellation.face_patch == p]
+        want = {(int(a), int(b)) for a, b in zip(loop, np.roll(loop, -1))}
+        assert boundary_edges(F) == want
+
+
+def test_face_normals_agree_with_their_patch_plane(disc):
+    t, rs = disc.tessellation, disc.resampling
+    V = t.V0
+    fn = np.cross(V[t.F[:, 1]] - V[t.F[:, 0]], V[t.F[:, 2]] - V[t.F[:, 0]])
+    pn = np.array([p.normal for p in t.patches])[t.face_patch]
+    assert np.all(np.einsum("ij,ij->i", fn, pn) > 0)
+    # And the patch normal is the mean of its loop's resampled normals.
+    for p, loop in zip(t.patches, disc.cycles.loops):
+        m = rs.normals[loop].mean(0)
+        np.testing.assert_allclose(p.normal, m / np.linalg.norm(m), rtol=0, atol=1e-14)
+        np.testing.assert_allclose(p.origin, rs.points[loop].mean(0), rtol=0, atol=1e-14)
+        frame = np.stack([p.e1, p.e2, p.normal])
+        np.testing.assert_allclose(frame @ frame.T, np.eye(3), rtol=0, atol=1e-14)
+        assert np.linalg.det(frame) > 0
+
+
+def test_sphere_faces_point_outwards(sphere):
+    t = sphere.tessellation
+    U = t.V0 / np.linalg.norm(t.V0, axis=1, keepdims=True)
+    fn = np.cross(U[t.F[:, 1]] - U[t.F[:, 0]], U[t.F[:, 2]] - U[t.F[:, 0]])
+    assert np.all(np.einsum("ij,ij->i", fn, U[t.F].mean(1)) > 0)
+
+
+def test_uv_corners_are_counter_clockwise(disc):
+    uv = disc.tessellation.uv
+    assert uv.shape == (len(disc.tessellation.F), 3, 2)
+    a = np.cross(uv[:, 1] - uv[:, 0], uv[:, 2] - uv[:, 0])
+    assert np.all(a > 0)
+
+
+def test_uv_are_the_plane_coordinates_of_the_vertices(disc):
+    """Free vertices lie on their patch plane at their uv; curve vertices project to their uv."""
+    t = disc.tessellation
+    P = t.patches
+    O, E1, E2, N = (np.array([getattr(p, a) for p in P])[t.face_patch][:, None] for a in ("origin", "e1", "e2", "normal"))
+    X = t.V0[t.F]  # (m,3,3)
+    local = np.stack([np.einsum("fkj,fkj->fk", X - O, E1), np.einsum("fkj,fkj->fk", X - O, E2)], -1)
+    if not t.fallback:
+        np.testing.assert_allclose(local, t.uv, rtol=0, atol=1e-12)
+    free = t.F >= t.n_constrained
+    height = np.einsum("fkj,fkj->fk", X - O, N)
+    assert np.abs(height[free]).max() < 1e-12
+
+
+# -- sizes ---------------------------------------------------------------------------------
+
+
+def test_table_1_sphere_sizes():
+    d = discretize(ex.sphere(), TABLE1_SPACING)
+    t = d.tessellation
+    n_free = len(t.V0) - t.n_constrained
+    assert abs(t.n_constrained - 738) <= 0.1 * 738  # exactly 738
+    assert abs(n_free - 19545) <= 0.2 * 19545  # measured 19613
+    assert t.n_constrained == 738
+    assert check_oriented_manifold(t.F, len(t.V0)) == 2
+    assert t.fallback == ()
+    # Triangle's area bound makes the free edges about h long.
+    E = np.unique(np.sort(directed_edges(t.F), axis=1), axis=0)
+    free = (E >= t.n_constrained).all(1)
+    mean_edge = np.linalg.norm(t.V0[E[free, 0]] - t.V0[E[free, 1]], axis=1).mean()
+    assert mean_edge == pytest.approx(TABLE1_SPACING, rel=0.05)  # measured 1.004 h
+
+
+def test_face_count_from_euler(disc):
+    """With V vertices, b boundary edges, chi: F = 2V - b - 2 chi (every face a triangle)."""
+    t = disc.tessellation
+    b = len(boundary_edges(t.F))
+    chi = disc.cycles.euler_characteristic
+    assert len(t.F) == 2 * len(t.V0) - b - 2 * chi
+
+
+# -- flat patches --------------------------------------------------------------------------
+
+
+def test_flat_patches_lie_on_their_planes(disc):
+    t = disc.tessellation
+    V, F = t.flat_patches()
+    assert F.shape == t.F.shape
+    # Every curve vertex is repeated once per patch that uses it, free vertices once.
+    per_patch = sum(len(np.unique(t.F[t.face_patch == p])) for p in range(len(t.patches)))
+    assert len(V) == per_patch
+    O = np.array([p.origin for p in t.patches])[t.face_patch]
+    N = np.array([p.normal for p in t.patches])[t.face_patch]
+    dist = np.einsum("fkj,fj->fk", V[F] - O[:, None], N)
+    assert np.abs(dist).max() < 1e-12
+    # The flat faces are the uv triangles: same shape, same orientation as the plane frame.
+    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    area_uv = 0.5 * np.cross(t.uv[:, 1] - t.uv[:, 0], t.uv[:, 2] - t.uv[:, 0])
+    np.testing.assert_allclose(0.5 * np.einsum("ij,ij->i", fn, N), area_uv, rtol=1e-9, atol=1e-15)
+    # Free vertices are where the merged mesh has them.
+    free = t.F >= t.n_constrained
+    np.testing.assert_allclose(V[F][free], t.V0[t.F][free], rtol=0, atol=1e-12)
+
+
+def test_flat_curve_vertices_are_the_projections(sphere):
+    t, rs = sphere.tessellation, sphere.resampling
+    V, F = t.flat_patches()
+    O = np.array([p.origin for p in t.patches])[t.face_patch][:, None]
+    N = np.array([p.normal for p in t.patches])[t.face_patch][:, None]
+    X = t.V0[t.F]
+    proj = X - np.einsum("fkj,fkj->fk", X - O, N)[..., None] * N
+    np.testing.assert_allclose(V[F], proj, rtol=0, atol=1e-12)
+
+
+# -- the circle fallback -------------------------------------------------------------------
+
+
+def wrapped_band(shear=1.5, k=200, reverse=False):
+    """A boundary loop on the unit cylinder that wraps 300 degrees round it, sheared along the
+    axis: ``theta = 150 + 150 cos(phi)`` degrees, ``z = 0.5 sin(phi) + shear cos(phi)``,
+    normals the cylinder's (outwards).
+
+    Seen from its mean normal (theta = 150 degrees) the back of the band (|theta - 150| > 90)
+    shows behind the front; with a shear the back's edges cross the front's, so the projected
+    loop intersects itself. Without shear the projection folds but its boundary stays simple.
+    """
+    phi = 2 * np.pi * np.arange(k) / k
+    th = np.deg2rad(150 + 150 * np.cos(phi))
+    z = 0.5 * np.sin(phi) + shear * np.cos(phi)
+    P = np.stack([np.cos(th), np.sin(th), z], 1)
+    N = np.stack([np.cos(th), np.sin(th), 0 * z], 1)
+    idx = np.r_[np.arange(k), 0]
+    return CurveNetwork(P, N, [Curve(idx[::-1] if reverse else idx, boundary=True)])
+
+
+@pytest.mark.parametrize("reverse", [False, True])
+def test_folded_patch_falls_back_to_the_circle(reverse):
+    d = discretize(wrapped_band(reverse=reverse), 0.05)
+    t, rs = d.tessellation, d.resampling
+    assert len(d.cycles.loops) == 1
+    loop = d.cycles.loops[0]
+    # The projection on the mean plane does cross itself (so the fallback is needed) ...
+    _, uv = _project(rs.points[loop], rs.normals[loop])
+    assert _self_intersects(uv)
+    # ... and the patch is flagged and embedded on the circle of the loop's length.
+    assert t.fallback == (0,)
+    assert t.patches[0].fallback
+    V, F = t.flat_patches()
+    step = np.linalg.norm(np.diff(rs.points[np.r_[loop, loop[0]]], axis=0), axis=1)
+    radius = step.sum() / (2 * np.pi)
+    corner = np.stack([np.einsum("ij,j->i", V - t.patches[0].origin, t.patches[0].e1),
+                       np.einsum("ij,j->i", V - t.patches[0].origin, t.patches[0].e2)], 1)
+    on_rim = np.unique(F[t.F < t.n_constrained])
+    np.testing.assert_allclose(np.linalg.norm(corner[on_rim], axis=1), radius, rtol=1e-12)
+    assert np.linalg.norm(corner, axis=1).max() <= radius * (1 + 1e-12)
+    # Still a valid oriented disc bounded by the loop.
+    assert check_oriented_manifold(t.F, len(t.V0)) == 1
+    assert undirected(boundary_edges(t.F)) == undirected(segment_edges(rs, True))
+    assert boundary_edges(t.F) == {(int(a), int(b)) for a, b in zip(loop, np.roll(loop, -1))}
+    a = np.cross(t.uv[:, 1] - t.uv[:, 0], t.uv[:, 2] - t.uv[:, 0])
+    assert np.all(a > 0)
+    assert np.array_equal(t.V0[: t.n_constrained], rs.points)
+
+
+def test_unsheared_band_folds_but_needs_no_fallback():
+    d = discretize(wrapped_band(shear=0.0), 0.05)
+    assert d.tessellation.fallback == ()
+    assert check_oriented_manifold(d.tessellation.F, len(d.tessellation.V0)) == 1
+
+
+def test_lone_interior_circle_back_side_falls_back():
+    """An untagged planar circle bounds two discs; the one traced clockwise around the normals
+    projects with negative area and is embedded on the circle instead."""
+    k = 40
+    t = 2 * np.pi * np.arange(k) / k
+    net = CurveNetwork(np.stack([np.cos(t), np.sin(t), 0 * t], 1), np.tile([0, 0, 1.0], (k, 1)),
+                       [Curve(np.r_[np.arange(k), 0])])
+    d = discretize(net, 0.1)
+    assert d.tessellation.fallback == (1,)
+    assert check_oriented_manifold(d.tessellation.F, len(d.tessellation.V0)) == 2
+
+
+def test_circle_helper_and_self_intersection_on_a_figure_eight():
+    """The helpers on their own: a lemniscate crosses itself; its circle embedding is convex,
+    counter-clockwise, spaced by arc length and of the same perimeter."""
+    s = 2 * np.pi * np.arange(64) / 64
+    eight = np.stack([np.sin(s), np.sin(s) * np.cos(s), 0.1 * np.cos(s)], 1)
+    assert _self_intersects(eight[:, :2])
+    assert not _self_intersects(np.stack([np.cos(s), np.sin(s)], 1))
+    c = _circle(eight)
+    step = np.linalg.norm(np.roll(eight, -1, axis=0) - eight, axis=1)
+    r = step.sum() / (2 * np.pi)
+    np.testing.assert_allclose(np.linalg.norm(c, axis=1), r, rtol=1e-14)
+    np.testing.assert_allclose(c[0], [r, 0], atol=1e-14)
+    ang = np.unwrap(np.arctan2(c[:, 1], c[:, 0]))
+    np.testing.assert_allclose(np.diff(ang), 2 * np.pi * step[:-1] / step.sum(), rtol=0, atol=1e-12)
+    assert not _self_intersects(c) and _signed_area(c) > 0
+    # The figure eight's two lobes cancel: signed area ~ 0; _project flags it.
+    patch, _ = _project(eight, np.tile([0, 0, 1.0], (64, 1)))
+    assert patch.fallback
+
+
+# -- the oversize guard --------------------------------------------------------------------
+
+
+def test_tessellate_oversize_guard_is_quick_and_suggests_a_spacing():
+    """At h = 1.9e-3 the sphere's curves are few (about 1e4 vertices) but its patches would
+    need about 4e6 free vertices: tessellate refuses before triangulating."""
+    h = 1.9e-3
+    rs = resample(ex.sphere(), h)
+    cyc = find_cycles(rs)
+    t = time.perf_counter()
+    with pytest.raises(OptionError) as e:
+        tessellate(rs, cyc)
+    assert time.perf_counter() - t < 1.0
+    m = re.search(r"use a spacing of ([0-9.e+-]+) or more", str(e.value))
+    assert m, str(e.value)
+    suggested = float(m.group(1))
+    # The suggestion makes about 1e6 vertices on the sphere's 4 pi of area.
+    n = 4 * np.pi / (0.85 * suggested**2)
+    assert 0.5e6 < n < 2e6 and n < MAX_VERTICES
+    assert suggested > h
+
+
+def test_discretize_at_a_tiny_spacing_is_refused_quickly():
+    t = time.perf_counter()
+    with pytest.raises(OptionError, match=r"use a spacing of [0-9.e+-]+ or more"):
+        discretize(ex.sphere(), 1e-5)
+    assert time.perf_counter() - t < 1.0
