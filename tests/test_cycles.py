@@ -203,12 +203,13 @@ def test_bridge_between_two_loops_has_the_same_patch_on_both_sides():
 
 
 def lens(tilt_deg, k=20):
-    """Nodes A = 0 and B = (1,1,0) joined by a quarter circle (tangent +x at A) and by the
-    parabola y = x^2 (tangent +x at A) bent down by about ``tilt_deg`` degrees at A."""
+    """Nodes A = 0 and B = (1,1,0) joined by the quarter circle ``y = 1 - sqrt(1 - x^2)``
+    (tangent +x at A) and by the parabola ``y = x^2 + tan(tilt) x (1 - x)``, which leaves A
+    ``tilt_deg`` degrees above +x and lies above the circle between A and B (a simple lens)."""
     t = np.linspace(0, np.pi / 2, k)
     arc = np.stack([np.sin(t), 1 - np.cos(t), 0 * t], 1)
     x = np.linspace(0, 1, k)
-    par = np.stack([x, x**2 - np.tan(np.deg2rad(tilt_deg)) * x * (1 - x), 0 * x], 1)
+    par = np.stack([x, x**2 + np.tan(np.deg2rad(tilt_deg)) * x * (1 - x), 0 * x], 1)
     P = np.concatenate([arc, par[1:-1]])
     ia = np.arange(k)
     ib = np.r_[0, np.arange(k, len(P)), k - 1]
@@ -227,6 +228,10 @@ def test_curves_leaving_apart_make_a_lens_with_two_faces():
     assert [len(h) for h in cyc.halfedges] == [2, 2]
     assert cyc.euler_characteristic == 2
     check_halfedge_usage(rs, cyc)
+    # The first is the lens's inside, counter-clockwise around +z; the second its outside.
+    areas = [vector_area(rs.points[loop])[2] for loop in cyc.loops]
+    assert areas[0] > 0 > areas[1]
+    assert areas[0] == pytest.approx(-areas[1], rel=1e-12)
 
 
 def test_curve_along_the_node_normal():

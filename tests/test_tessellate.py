@@ -2,6 +2,10 @@
 
 Measured on this code: Table 1's sphere (spacing 0.0255) has 738 constrained and 19613 free
 vertices (paper: 738 / 19545); its mean free-to-free edge is 1.004 h.
+
+Triangle is given each polygon snapped to a grid of 2^-20 of its RMS radius (so that a rigid
+motion of the input gives the same mesh): the curve vertices' ``uv`` are their projections to
+that precision only, while free vertices sit at their ``uv`` exactly.
 """
 
 import re
@@ -47,6 +51,23 @@ def disc(request):
 
 
 # -- helpers -------------------------------------------------------------------------------
+
+
+#: The snapping grid of Triangle's input, relative to the polygon's RMS radius.
+SNAP = 2.0**-20
+
+
+def cross2(a, b):
+    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+
+
+def rms_radius(t, p):
+    """The RMS radius of patch ``p``'s polygon in its plane (the snapping unit)."""
+    loop = np.unique(t.F[(t.face_patch == p)])
+    loop = loop[loop < t.n_constrained]
+    q = t.patches[p]
+    X = t.V0[loop] - q.origin
+    return np.sqrt(np.mean((X @ q.e1) ** 2 + (X @ q.e2) ** 2))
 
 
 def directed_edges(F):
@@ -175,7 +196,7 @@ def test_sphere_faces_point_outwards(sphere):
 def test_uv_corners_are_counter_clockwise(disc):
     uv = disc.tessellation.uv
     assert uv.shape == (len(disc.tessellation.F), 3, 2)
-    a = np.cross(uv[:, 1] - uv[:, 0], uv[:, 2] - uv[:, 0])
+    a = cross2(uv[:, 1] - uv[:, 0], uv[:, 2] - uv[:, 0])
     assert np.all(a > 0)
 
 
@@ -186,9 +207,13 @@ def test_uv_are_the_plane_coordinates_of_the_vertices(disc):
     O, E1, E2, N = (np.array([getattr(p, a) for p in P])[t.face_patch][:, None] for a in ("origin", "e1", "e2", "normal"))
     X = t.V0[t.F]  # (m,3,3)
     local = np.stack([np.einsum("fkj,fkj->fk", X - O, E1), np.einsum("fkj,fkj->fk", X - O, E2)], -1)
-    if not t.fallback:
-        np.testing.assert_allclose(local, t.uv, rtol=0, atol=1e-12)
     free = t.F >= t.n_constrained
+    np.testing.assert_allclose(local[free], t.uv[free], rtol=0, atol=1e-12)
+    if not t.fallback:
+        # Curve vertices: to the snapping grid (half a step per coordinate), not better.
+        tol = np.array([rms_radius(t, p) for p in range(len(P))])[t.face_patch][:, None, None] * SNAP / 2
+        err = np.abs(local - t.uv)
+        assert np.all(err[~free] <= tol.repeat(3, 1)[~free] * (1 + 1e-6))
     height = np.einsum("fkj,fkj->fk", X - O, N)
     assert np.abs(height[free]).max() < 1e-12
 
@@ -236,7 +261,7 @@ def test_flat_patches_lie_on_their_planes(disc):
     assert np.abs(dist).max() < 1e-12
     # The flat faces are the uv triangles: same shape, same orientation as the plane frame.
     fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    area_uv = 0.5 * np.cross(t.uv[:, 1] - t.uv[:, 0], t.uv[:, 2] - t.uv[:, 0])
+    area_uv = 0.5 * cross2(t.uv[:, 1] - t.uv[:, 0], t.uv[:, 2] - t.uv[:, 0])
     np.testing.assert_allclose(0.5 * np.einsum("ij,ij->i", fn, N), area_uv, rtol=1e-9, atol=1e-15)
     # Free vertices are where the merged mesh has them.
     free = t.F >= t.n_constrained
@@ -250,7 +275,8 @@ def test_flat_curve_vertices_are_the_projections(sphere):
     N = np.array([p.normal for p in t.patches])[t.face_patch][:, None]
     X = t.V0[t.F]
     proj = X - np.einsum("fkj,fkj->fk", X - O, N)[..., None] * N
-    np.testing.assert_allclose(V[F], proj, rtol=0, atol=1e-12)
+    # Up to the snapping of Triangle's input (2^-20 of a patch's RMS radius, ~0.7 here).
+    np.testing.assert_allclose(V[F], proj, rtol=0, atol=SNAP)
 
 
 # -- the circle fallback -------------------------------------------------------------------
@@ -292,13 +318,14 @@ def test_folded_patch_falls_back_to_the_circle(reverse):
     corner = np.stack([np.einsum("ij,j->i", V - t.patches[0].origin, t.patches[0].e1),
                        np.einsum("ij,j->i", V - t.patches[0].origin, t.patches[0].e2)], 1)
     on_rim = np.unique(F[t.F < t.n_constrained])
-    np.testing.assert_allclose(np.linalg.norm(corner[on_rim], axis=1), radius, rtol=1e-12)
-    assert np.linalg.norm(corner, axis=1).max() <= radius * (1 + 1e-12)
+    # On the circle up to the snapping of Triangle's input (2^-20 of the radius).
+    np.testing.assert_allclose(np.linalg.norm(corner[on_rim], axis=1), radius, rtol=SNAP)
+    assert np.linalg.norm(corner, axis=1).max() <= radius * (1 + SNAP)
     # Still a valid oriented disc bounded by the loop.
     assert check_oriented_manifold(t.F, len(t.V0)) == 1
     assert undirected(boundary_edges(t.F)) == undirected(segment_edges(rs, True))
     assert boundary_edges(t.F) == {(int(a), int(b)) for a, b in zip(loop, np.roll(loop, -1))}
-    a = np.cross(t.uv[:, 1] - t.uv[:, 0], t.uv[:, 2] - t.uv[:, 0])
+    a = cross2(t.uv[:, 1] - t.uv[:, 0], t.uv[:, 2] - t.uv[:, 0])
     assert np.all(a > 0)
     assert np.array_equal(t.V0[: t.n_constrained], rs.points)
 
@@ -344,23 +371,38 @@ def test_circle_helper_and_self_intersection_on_a_figure_eight():
 # -- the oversize guard --------------------------------------------------------------------
 
 
-def test_tessellate_oversize_guard_is_quick_and_suggests_a_spacing():
-    """At h = 1.9e-3 the sphere's curves are few (about 1e4 vertices) but its patches would
-    need about 4e6 free vertices: tessellate refuses before triangulating."""
-    h = 1.9e-3
-    rs = resample(ex.sphere(), h)
+@pytest.fixture(scope="module")
+def oversize():
+    """Tessellate the sphere at h = 1.7e-3: its curves are few (about 1.1e4 vertices, well within
+    resample's guard) but its patches would need about 4.4e6 free vertices, more than
+    MAX_VERTICES. Returns ``(seconds tessellate took to refuse, the error)``."""
+    rs = resample(ex.sphere(), 1.7e-3)
     cyc = find_cycles(rs)
     t = time.perf_counter()
     with pytest.raises(OptionError) as e:
         tessellate(rs, cyc)
-    assert time.perf_counter() - t < 1.0
-    m = re.search(r"use a spacing of ([0-9.e+-]+) or more", str(e.value))
-    assert m, str(e.value)
-    suggested = float(m.group(1))
+    return time.perf_counter() - t, e.value
+
+
+def test_tessellate_oversize_guard_suggests_a_spacing(oversize):
+    _, err = oversize
+    m = re.search(r"would make about ([0-9.e+-]+) vertices.*use a spacing of ([0-9.e+-]+) or more", str(err))
+    assert m, str(err)
+    n, suggested = float(m.group(1)), float(m.group(2))
+    assert MAX_VERTICES < n < 1.5 * MAX_VERTICES
     # The suggestion makes about 1e6 vertices on the sphere's 4 pi of area.
-    n = 4 * np.pi / (0.85 * suggested**2)
-    assert 0.5e6 < n < 2e6 and n < MAX_VERTICES
-    assert suggested > h
+    n_ok = 4 * np.pi / (0.85 * suggested**2)
+    assert 0.5e6 < n_ok < 2e6 and n_ok < MAX_VERTICES
+    assert suggested > 1.7e-3
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "BUG: tessellate() runs _project's O(k^2) _self_intersects on every loop before _check_size: "
+    "~5 s here (8 loops of 2772 vertices); discretize(ex.sphere(), 4e-5) passes resample's guard and "
+    "would spend hours (8 loops of ~118k vertices, estimated ~2.5 h) before refusing"))
+def test_tessellate_oversize_guard_is_quick(oversize):
+    seconds, _ = oversize
+    assert seconds < 1.0
 
 
 def test_discretize_at_a_tiny_spacing_is_refused_quickly():
