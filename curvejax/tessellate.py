@@ -15,7 +15,7 @@ paper takes the Laplacian's cotangent weights.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import triangle
@@ -95,11 +95,12 @@ def tessellate(rs: Resampling, cycles: Cycles) -> Tessellation:
     V = [rs.points]
     F, UV, owner, patches = [], [], [], []
     count = c
-    projected = []
-    for loop in cycles.loops:
-        patch, uv = _project(rs.points[loop], rs.normals[loop])
-        projected.append((patch, _circle(rs.points[loop]) if patch.fallback else uv))
-    _check_size(sum(_signed_area(uv) for _, uv in projected), rs.spacing)
+    projected = [_project(rs.points[loop], rs.normals[loop]) for loop in cycles.loops]
+    # The size guard first: the fold test below costs O(k^2) in the loop length.
+    _check_size(sum(abs(_signed_area(uv)) for _, uv in projected), rs.spacing)
+    for i, (loop, (patch, uv)) in enumerate(zip(cycles.loops, projected)):
+        if patch.fallback or _folds(uv):
+            projected[i] = (replace(patch, fallback=True), _circle(rs.points[loop]))
     for pi, (loop, (patch, uv)) in enumerate(zip(cycles.loops, projected)):
         points, local = _triangulate(uv, area, pi)
         inner = points[len(loop) :]
@@ -127,7 +128,8 @@ def _check_size(area: float, h: float):
 
 
 def _project(X: np.ndarray, N: np.ndarray) -> tuple[Patch, np.ndarray]:
-    """Project the loop ``X (k,3)`` on its mean plane; ``fallback`` when it is not simple CCW."""
+    """Project the loop ``X (k,3)`` with normals ``N (k,3)`` on its mean plane: ``(patch, uv)``;
+    ``patch.fallback`` when its mean normal vanishes (the fold test is the caller's)."""
     origin = X.mean(0)
     mean_n = N.mean(0)
     length = np.linalg.norm(mean_n)
@@ -142,8 +144,7 @@ def _project(X: np.ndarray, N: np.ndarray) -> tuple[Patch, np.ndarray]:
     else:
         e1, e2 = (e[0] for e in tangent_basis(normal))
     uv = (X - origin) @ np.stack([e1, e2], 1)
-    ok = length > 1e-9 and _signed_area(uv) > 0 and not _self_intersects(uv)
-    return Patch(origin, e1, e2, normal, not ok), uv
+    return Patch(origin, e1, e2, normal, length <= 1e-9), uv
 
 
 def _circle(X: np.ndarray) -> np.ndarray:
@@ -180,6 +181,11 @@ def _triangulate(uv: np.ndarray, area: float, pi: int) -> tuple[np.ndarray, np.n
         # Triangle's output is counter-clockwise; anything else is a degenerate patch.
         raise NetworkError(f"patch {pi} triangulated with {int((cross <= 0).sum())} inverted triangle(s)")
     return P * scale, t
+
+
+def _folds(uv: np.ndarray) -> bool:
+    """Whether the projected loop ``uv (k,2)`` is not a simple counter-clockwise polygon."""
+    return _signed_area(uv) <= 0 or _self_intersects(uv)
 
 
 def _signed_area(uv: np.ndarray) -> float:

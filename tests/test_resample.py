@@ -6,7 +6,6 @@ Measured on this code (seed 0 examples): the resampled sphere points lie on the 
 """
 
 import re
-import time
 
 import numpy as np
 import pytest
@@ -248,11 +247,9 @@ def test_bad_spacing(sphere, spacing):
         resample(sphere, spacing)
 
 
-def test_oversize_guard_is_quick_and_suggests_a_spacing(sphere):
-    t = time.perf_counter()
+def test_oversize_guard_suggests_a_spacing(sphere):
     with pytest.raises(OptionError) as e:
         resample(sphere, 1e-5)
-    assert time.perf_counter() - t < 1.0
     m = re.search(r"use a spacing of ([0-9.e+-]+) or more", str(e.value))
     assert m, str(e.value)
     suggested = float(m.group(1))
@@ -260,8 +257,7 @@ def test_oversize_guard_is_quick_and_suggests_a_spacing(sphere):
     assert length == pytest.approx(6 * np.pi, rel=1e-3)
     # The suggestion is (to its 3 digits) the smallest spacing the guard lets through.
     assert length / (suggested * 1.01) <= MAX_VERTICES / 8 < length / (suggested * 0.99)
-    # discretize stops at the same guard, before building anything.
-    t = time.perf_counter()
+    # discretize stops at the same guard (that it does so before building anything is
+    # tests/test_tessellate.py::test_discretize_at_a_tiny_spacing_is_refused_before_resampling).
     with pytest.raises(OptionError, match="use a spacing of"):
         discretize(sphere, 1e-5)
-    assert time.perf_counter() - t < 1.0

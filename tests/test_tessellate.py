@@ -9,7 +9,6 @@ that precision only, while free vertices sit at their ``uv`` exactly.
 """
 
 import re
-import time
 
 import numpy as np
 import pytest
@@ -20,7 +19,7 @@ from curvejax.errors import OptionError
 from curvejax.network import Curve, CurveNetwork
 from curvejax.pipeline import discretize
 from curvejax.resample import MAX_VERTICES, resample
-from curvejax.tessellate import _circle, _project, _self_intersects, _signed_area, tessellate
+from curvejax.tessellate import _circle, _folds, _project, _self_intersects, _signed_area, tessellate
 
 TABLE1_SPACING = 0.0255
 
@@ -363,29 +362,35 @@ def test_circle_helper_and_self_intersection_on_a_figure_eight():
     ang = np.unwrap(np.arctan2(c[:, 1], c[:, 0]))
     np.testing.assert_allclose(np.diff(ang), 2 * np.pi * step[:-1] / step.sum(), rtol=0, atol=1e-12)
     assert not _self_intersects(c) and _signed_area(c) > 0
-    # The figure eight's two lobes cancel: signed area ~ 0; _project flags it.
-    patch, _ = _project(eight, np.tile([0, 0, 1.0], (64, 1)))
-    assert patch.fallback
+    # The figure eight's projection folds; the circle does not.
+    _, uv = _project(eight, np.tile([0, 0, 1.0], (64, 1)))
+    assert _folds(uv) and not _folds(c)
 
 
 # -- the oversize guard --------------------------------------------------------------------
 
 
-@pytest.fixture(scope="module")
-def oversize():
+@pytest.fixture
+def oversize(monkeypatch):
     """Tessellate the sphere at h = 1.7e-3: its curves are few (about 1.1e4 vertices, well within
     resample's guard) but its patches would need about 4.4e6 free vertices, more than
-    MAX_VERTICES. Returns ``(seconds tessellate took to refuse, the error)``."""
+    MAX_VERTICES. The O(k^2) fold test must not run before the guard refuses: it raises here."""
+    import curvejax.tessellate as ts
+
     rs = resample(ex.sphere(), 1.7e-3)
     cyc = find_cycles(rs)
-    t = time.perf_counter()
+
+    def fold_test_ran(uv):
+        raise AssertionError("the fold test ran before the size guard")
+
+    monkeypatch.setattr(ts, "_self_intersects", fold_test_ran)
     with pytest.raises(OptionError) as e:
         tessellate(rs, cyc)
-    return time.perf_counter() - t, e.value
+    return e.value
 
 
 def test_tessellate_oversize_guard_suggests_a_spacing(oversize):
-    _, err = oversize
+    err = oversize
     m = re.search(r"would make about ([0-9.e+-]+) vertices.*use a spacing of ([0-9.e+-]+) or more", str(err))
     assert m, str(err)
     n, suggested = float(m.group(1)), float(m.group(2))
@@ -396,17 +401,12 @@ def test_tessellate_oversize_guard_suggests_a_spacing(oversize):
     assert suggested > 1.7e-3
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG: tessellate() runs _project's O(k^2) _self_intersects on every loop before _check_size: "
-    "~5 s here (8 loops of 2772 vertices); discretize(ex.sphere(), 4e-5) passes resample's guard and "
-    "would spend hours (8 loops of ~118k vertices, estimated ~2.5 h) before refusing"))
-def test_tessellate_oversize_guard_is_quick(oversize):
-    seconds, _ = oversize
-    assert seconds < 1.0
+def test_discretize_at_a_tiny_spacing_is_refused_before_resampling(monkeypatch):
+    import curvejax.resample as rsm
 
+    def resampled(*a, **k):
+        raise AssertionError("a segment was resampled before the size guard")
 
-def test_discretize_at_a_tiny_spacing_is_refused_quickly():
-    t = time.perf_counter()
+    monkeypatch.setattr(rsm, "_segment_resampling", resampled)
     with pytest.raises(OptionError, match=r"use a spacing of [0-9.e+-]+ or more"):
         discretize(ex.sphere(), 1e-5)
-    assert time.perf_counter() - t < 1.0
