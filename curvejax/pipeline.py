@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import jax
 import jax.numpy as jnp
 import numpy as np
+import scipy.sparse as sp
 from jax.experimental import sparse as jsparse
 
 from .curvature import CURVATURES, mean_curvature_vectors, normalize, scalar_curvature
@@ -113,10 +114,37 @@ def vertices_from_normals(model: Model, normals_in: jax.Array) -> jax.Array:
     return optimal_vertices(model, N_star, curvature_target(model, N_star))
 
 
-def build_model(disc: Discretization, method: str = "ours", solver: str = "auto",
+@dataclass(frozen=True)
+class Problem:
+    """The continuous stage's input: a mesh with its constrained vertices first.
+
+    ``F (m,3)`` faces over ``n`` vertices; ``corners (m,3,d)`` the geometry the first Laplacian
+    takes its weights from (per-patch planar coordinates, or a given 3D mesh); ``X_c (c,3)``
+    the positions of the constrained vertices ``0..c-1``; ``S (c,P)`` the linear map from
+    input normals to their (unnormalised) normals; ``n_hard`` how many of them stay hard under
+    soft constraints; ``constraint_edges (e,2)`` the edges between constrained vertices along
+    which soft constraints are measured.
+    """
+
+    F: np.ndarray
+    corners: np.ndarray
+    n: int
+    X_c: np.ndarray
+    S: sp.spmatrix
+    n_hard: int
+    constraint_edges: np.ndarray
+
+    @classmethod
+    def of(cls, disc: Discretization) -> "Problem":
+        tess, rs = disc.tessellation, disc.resampling
+        edges = np.concatenate([np.stack([g.vertices[:-1], g.vertices[1:]], 1) for g in rs.segments])
+        return cls(tess.F, tess.uv, len(tess.V0), rs.points, rs.S, rs.n_nodes, edges)
+
+
+def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
                 soft_weight: float | None = None, laplacian: str = "initial",
                 curvature: str = "signed", energy: str = "area"):
-    """Operators, propagation of ``V*``, factorisations and the final system for ``disc``.
+    """Operators, propagation of ``V*``, factorisations and the final system for ``problem``.
 
     Returns ``(model, keep, timings)``: ``keep`` holds the host-side factors, which must stay
     alive while ``model`` is used.
@@ -130,15 +158,15 @@ def build_model(disc: Discretization, method: str = "ours", solver: str = "auto"
     keep: list = []
     make = lambda A: spd_system(A, backend, keep)  # noqa: E731
     timings = {}
-    tess, rs = disc.tessellation, disc.resampling
-    c, n = tess.n_constrained, len(tess.V0)
-    F = jnp.asarray(tess.F)
-    X_c = jnp.asarray(rs.points)
+    c, n = len(problem.X_c), problem.n
+    F = jnp.asarray(problem.F)
+    X_c = jnp.asarray(problem.X_c)
 
     clock = _Clock(timings)
-    pattern = LaplacianPattern.of(tess.F, n)
-    L1 = to_scipy(cotangent_laplacian(tess.uv, pattern))
-    M1 = np.asarray(voronoi_areas(jnp.asarray(tess.uv), F, n))
+    pattern = LaplacianPattern.of(problem.F, n)
+    corners = jnp.asarray(problem.corners)
+    L1 = to_scipy(cotangent_laplacian(corners, pattern))
+    M1 = np.asarray(voronoi_areas(corners, F, n))
     Q1_ff, Q1_fc = split(biharmonic_matrix(L1, M1), c)
     clock("operators")
     sys1 = make(Q1_ff)
@@ -163,20 +191,14 @@ def build_model(disc: Discretization, method: str = "ours", solver: str = "auto"
     if soft_weight is None:
         k, w = c, None
     else:
-        k = rs.n_nodes
-        w = soft_weights(rs.points, _curve_edges(rs), k, soft_weight, float(jnp.sum(A_star)))
+        k = problem.n_hard
+        w = soft_weights(problem.X_c, problem.constraint_edges, k, soft_weight, float(jnp.sum(A_star)))
     reuse = energy == "area" and w is None  # then the final matrix is the propagation matrix
-    es = energy_system(Q, G, rs.points, k, w, (lambda A: sys2) if reuse else make)
+    es = energy_system(Q, G, problem.X_c, k, w, (lambda A: sys2) if reuse else make)
     clock("factorize")
-    model = Model(
-        from_scipy(rs.S), X_c, V_star, A_star, F, sys2,
-        from_scipy(Q2_fc), es, curvature, method,
-    )
+    model = Model(from_scipy(problem.S), X_c, V_star, A_star, F, sys2, from_scipy(Q2_fc), es,
+                  curvature, method)
     return model, keep, timings
-
-
-def _curve_edges(rs: Resampling) -> np.ndarray:
-    return np.concatenate([np.stack([s.vertices[:-1], s.vertices[1:]], 1) for s in rs.segments])
 
 
 def _check_option(name, value, allowed):
@@ -252,18 +274,63 @@ def surface(net: CurveNetwork, spacing: float | None = None, method: str = "ours
     options = dict(method=method, solver=solver, soft_weight=soft_weight, laplacian=laplacian,
                    curvature=curvature, energy=energy)
     disc = discretize(net, spacing)
-    model, keep, timings = build_model(disc, **options)
+    tess = disc.tessellation
+    V, N_star, V_star, h, timings = _solve(Problem.of(disc), net.normals, options)
+    return Surface(V, tess.F, tess.constrained, N_star, V_star, h, {**disc.timings, **timings},
+                   options, tess.fallback, disc.resampling.spacing)
+
+
+def surface_mesh(V0: np.ndarray, F: np.ndarray, b: np.ndarray, positions: np.ndarray,
+                 normals: np.ndarray, **options) -> Surface:
+    """Surface a mesh the caller supplies: the optimisation needs no curve network, only an
+    initial mesh (paper Section 5).
+
+    ``V0 (n,3)`` and ``F (m,3)`` the mesh (faces counter-clockwise seen from the normals' side),
+    ``b (c,)`` the constrained vertices, ``positions (c,3)`` and unit ``normals (c,3)`` their
+    constraints. The first Laplacian takes its weights from ``V0``; propagation, curvature and
+    the solve then run as in :func:`surface` (same options; under ``soft_weight`` every
+    constrained vertex is soft). Returns the :class:`Surface` in the caller's vertex order.
+    """
+    V0, F = np.asarray(V0, float), np.asarray(F, np.int64)
+    b = np.asarray(b, np.int64)
+    positions, normals = np.asarray(positions, float), np.asarray(normals, float)
+    n = len(V0)
+    if V0.ndim != 2 or V0.shape[1] != 3 or F.ndim != 2 or F.shape[1] != 3:
+        raise OptionError(f"V0 must be (n,3) and F (m,3); got {V0.shape} and {F.shape}")
+    if F.size and (F.min() < 0 or F.max() >= n):
+        raise OptionError(f"F refers to vertices outside 0..{n - 1}")
+    if len(np.unique(b)) != len(b) or (b.size and (b.min() < 0 or b.max() >= n)):
+        raise OptionError("b must list distinct vertex indices of V0")
+    if positions.shape != (len(b), 3) or normals.shape != (len(b), 3):
+        raise OptionError(f"positions and normals must be ({len(b)},3), one row per entry of b")
+    if len(b) == 0:
+        raise SolveError("surface_mesh needs constrained vertices: b is empty")
+    lengths = np.linalg.norm(normals, axis=1, keepdims=True)
+    if not np.isfinite(normals).all() or (lengths < 1e-12).any():
+        raise OptionError("normals must be finite and non-zero")
+    # Constrained vertices first, as the continuous stage expects.
+    order = np.concatenate([b, np.setdiff1d(np.arange(n), b)])
+    rank = np.empty(n, np.int64)
+    rank[order] = np.arange(n)
+    Fp = rank[F]
+    edges = np.concatenate([Fp[:, [0, 1]], Fp[:, [1, 2]], Fp[:, [2, 0]]])
+    edges = np.unique(np.sort(edges[(edges < len(b)).all(1)], 1), axis=0)
+    problem = Problem(Fp, V0[order][Fp], n, positions, sp.identity(len(b), format="csr"), 0, edges)
+    options = {**DEFAULTS, **options}
+    V, N_star, V_star, h, timings = _solve(problem, normals / lengths, options)
+    return Surface(V[rank], F, b, N_star[rank], V_star[rank], h[rank], timings, options)
+
+
+def _solve(problem: Problem, normals_in: np.ndarray, options: dict):
+    """Build the model and run the continuous stages once: ``(V, N*, V*, h, timings)``."""
+    model, keep, timings = build_model(problem, **options)
     clock = _Clock(timings)
-    N_star = clock("normals", propagated_normals(model, jnp.asarray(net.normals)))
+    N_star = clock("normals", propagated_normals(model, jnp.asarray(normals_in)))
     h = clock("curvature", curvature_target(model, N_star))
     V = clock("solve", optimal_vertices(model, N_star, h))
     _check_final(model, N_star, h, V)
     del keep
-    tess = disc.tessellation
-    return Surface(
-        np.asarray(V), tess.F, tess.constrained, np.asarray(N_star), np.asarray(model.V_star),
-        np.asarray(h), {**disc.timings, **timings}, options, tess.fallback, disc.resampling.spacing,
-    )
+    return np.asarray(V), np.asarray(N_star), np.asarray(model.V_star), np.asarray(h), timings
 
 
 def _check_final(model: Model, N_star, h, V):
@@ -298,7 +365,7 @@ def normals_to_vertices(net: CurveNetwork, spacing: float | None = None, **optio
     Options as for :func:`surface`.
     """
     disc = discretize(net, spacing)
-    model, keep, _ = build_model(disc, **{**DEFAULTS, **options})
+    model, keep, _ = build_model(Problem.of(disc), **{**DEFAULTS, **options})
     return NormalsToVertices(model, keep, disc), jnp.asarray(net.normals)
 
 

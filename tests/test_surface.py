@@ -161,3 +161,23 @@ def test_lilium_surface_is_an_oriented_manifold_with_one_boundary_loop():
     rs = curvejax.discretize(net).resampling
     np.testing.assert_array_equal(s.vertices[: len(s.constrained)], rs.points)
     assert np.isfinite(s.vertices).all()
+
+
+def test_surface_mesh_on_a_given_sphere_mesh():
+    import gpytoolbox as gp
+
+    V, F = gp.icosphere(4)
+    rng = np.random.default_rng(5)
+    b = np.flatnonzero((np.abs(V) < 0.04).any(1))  # three bands around great circles
+    V0 = V.copy()
+    free = np.setdiff1d(np.arange(len(V)), b)
+    V0[free] *= 1 + 0.05 * rng.standard_normal((len(free), 1))  # a bumpy initial mesh
+    s = curvejax.surface_mesh(V0, F, b, V[b], V[b])
+    np.testing.assert_array_equal(s.vertices[b], V[b])
+    np.testing.assert_array_equal(s.constrained, b)
+    err = metrics.summary(metrics.sphere_distance(s.vertices[free]))
+    bih = metrics.summary(metrics.sphere_distance(s.initial_vertices[free]))
+    # measured: rms 3.7e-4 against the biharmonic 6.5e-3
+    assert err["rms"] < 1e-3 and err["rms"] < bih["rms"] / 10
+    with pytest.raises(curvejax.errors.OptionError, match="one row per entry of b"):
+        curvejax.surface_mesh(V0, F, b, V[b][:-1], V[b])
