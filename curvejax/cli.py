@@ -2,6 +2,8 @@
 
     curvejax tessellate IN.net -o OUT.obj [--spacing H]        the planar patches, for a look
     curvejax surface IN.net -o OUT.{obj,ply,off} [options]     the surface
+    curvejax reproduce NAME|all [--quick] [--out DIR]          experiments/NAME.py
+    curvejax bench [args]                                      benchmarks/bench_pipeline.py
 
 ``--example sphere|torus`` replaces ``IN.net`` with a built-in network. A bad input prints one
 line ``error: ...`` on stderr and exits with status 2, leaving no output file behind.
@@ -92,6 +94,51 @@ def _surface(args):
           f"{len(s.faces)} faces, {sum(s.timings.values()):.2f} s")
 
 
+#: The source checkout's folders of scripts behind ``reproduce`` and ``bench``.
+_ROOT = Path(__file__).resolve().parents[1]
+
+
+def scripts(folder: str) -> dict[str, Path]:
+    """The runnable scripts of ``experiments/`` or ``benchmarks/``, by name."""
+    return {p.stem: p for p in sorted((_ROOT / folder).glob("*.py")) if not p.stem.startswith("_")}
+
+
+def _run_script(path: Path, argv: list[str]):
+    """Run a script as ``__main__`` with ``argv``, as ``python path argv...`` would."""
+    import runpy
+
+    saved = sys.argv, list(sys.path)
+    sys.argv = [str(path), *argv]
+    sys.path.insert(0, str(path.parent))
+    try:
+        runpy.run_path(str(path), run_name="__main__")
+    except SystemExit as e:
+        if e.code not in (0, None):
+            raise
+    finally:
+        sys.argv, sys.path[:] = saved
+
+
+def _reproduce(args):
+    found = scripts("experiments")
+    if not found:
+        raise OptionError(f"no experiments found in {_ROOT / 'experiments'}; reproduce runs from a "
+                          "source checkout (pip install -e .)")
+    names = list(found) if args.name == "all" else [args.name]
+    for name in names:
+        if name not in found:
+            raise OptionError(f"unknown experiment {name!r}; choose one of {', '.join(found)} or all")
+        print(f"== reproduce {name}", file=sys.stderr)
+        _run_script(found[name], args.rest)
+
+
+def _bench(args):
+    found = scripts("benchmarks")
+    if "bench_pipeline" not in found:
+        raise OptionError(f"no benchmarks/bench_pipeline.py in {_ROOT}; bench runs from a source checkout")
+    _run_script(found["bench_pipeline"], args.rest)
+
+
 class _Parser(argparse.ArgumentParser):
     """Usage errors as one line ``error: ...`` and status 2, like every other bad input."""
 
@@ -124,6 +171,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--stats", help="write sizes, timings and options to this .json file")
     p.add_argument("--render", help="write a picture of the surface to this .png file")
     p.set_defaults(run=_surface)
+
+    p = sub.add_parser("reproduce", help="run a table or figure of the paper (experiments/NAME.py)")
+    p.add_argument("name", help=f"one of {', '.join(scripts('experiments'))}, or all")
+    p.add_argument("rest", nargs=argparse.REMAINDER, help="passed on, e.g. --quick --out DIR")
+    p.set_defaults(run=_reproduce)
+
+    p = sub.add_parser("bench", help="time the pipeline against libigl (benchmarks/bench_pipeline.py)")
+    p.add_argument("rest", nargs=argparse.REMAINDER, help="passed on to the benchmark")
+    p.set_defaults(run=_bench)
     return parser
 
 
