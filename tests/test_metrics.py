@@ -1,0 +1,41 @@
+"""Distances to analytic surfaces and the Hausdorff distance, against closed forms."""
+
+import gpytoolbox as gp
+import numpy as np
+import pytest
+
+from curvejax import metrics
+
+
+def test_sphere_and_torus_distances():
+    rng = np.random.default_rng(0)
+    d = rng.standard_normal((100, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    t = rng.uniform(-0.5, 0.5, 100)
+    np.testing.assert_allclose(metrics.sphere_distance((2 + t[:, None]) * d + 1.0, 2.0, 1.0), np.abs(t))
+    u, v = rng.uniform(0, 2 * np.pi, (2, 100))
+    n = np.c_[np.cos(v) * np.cos(u), np.cos(v) * np.sin(u), np.sin(v)]
+    p = np.c_[4 * np.cos(u), 4 * np.sin(u), np.zeros(100)] + (2 + t[:, None]) * n
+    np.testing.assert_allclose(metrics.torus_distance(p, 4, 2), np.abs(t), atol=1e-12)
+    s = metrics.summary(np.array([3.0, 4.0]))
+    assert s == {"min": 3.0, "max": 4.0, "mean": 3.5, "rms": pytest.approx(np.sqrt(12.5))}
+
+
+def test_hausdorff_of_a_known_offset():
+    V, F = gp.icosphere(3)
+    # concentric icospheres: each vertex is nearest to its own copy, 0.05 away (the faces of the
+    # inner one fall away below its vertices, and the outer's lie beyond the inner vertices)
+    assert metrics.hausdorff(V, F, 1.05 * V, F) == pytest.approx(0.05, rel=1e-12)
+    # a point above a face's centre is nearer to the face than to its corners
+    c = V[F[0]].mean(0)
+    d = metrics.point_mesh_distance(c[None] * 1.01 / np.linalg.norm(c) * np.linalg.norm(c), V, F)
+    assert d[0] == pytest.approx(0.01 * np.linalg.norm(c), rel=1e-9)
+    # a translated plane: distance exactly the offset, symmetric
+    x, y = np.meshgrid(np.linspace(0, 1, 8), np.linspace(0, 1, 8))
+    P = np.c_[x.ravel(), y.ravel(), np.zeros(64)]
+    import scipy.spatial
+
+    Fp = scipy.spatial.Delaunay(P[:, :2]).simplices
+    Q = P + [0, 0, 0.3]
+    assert metrics.hausdorff(P, Fp, Q, Fp) == pytest.approx(0.3, abs=1e-12)
+    assert metrics.hausdorff(P, Fp, P, Fp) == 0.0
