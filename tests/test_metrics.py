@@ -26,10 +26,12 @@ def test_hausdorff_of_a_known_offset():
     # concentric icospheres: each vertex is nearest to its own copy, 0.05 away (the faces of the
     # inner one fall away below its vertices, and the outer's lie beyond the inner vertices)
     assert metrics.hausdorff(V, F, 1.05 * V, F) == pytest.approx(0.05, rel=1e-12)
-    # a point above a face's centre is nearer to the face than to its corners
-    c = V[F[0]].mean(0)
-    d = metrics.point_mesh_distance(c[None] * 1.01 / np.linalg.norm(c) * np.linalg.norm(c), V, F)
-    assert d[0] == pytest.approx(0.01 * np.linalg.norm(c), rel=1e-9)
+    # a point just above a face's centre: its distance is to the face's plane, not a corner
+    T = V[F[0]]
+    n = np.cross(T[1] - T[0], T[2] - T[0])
+    n /= np.linalg.norm(n)
+    p = T.mean(0) + 0.01 * n
+    assert metrics.point_mesh_distance(p[None], V, F)[0] == pytest.approx(0.01, rel=1e-9)
     # a translated plane: distance exactly the offset, symmetric
     x, y = np.meshgrid(np.linspace(0, 1, 8), np.linspace(0, 1, 8))
     P = np.c_[x.ravel(), y.ravel(), np.zeros(64)]
