@@ -30,6 +30,7 @@ from functools import partial
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .errors import OptionError
 
@@ -63,3 +64,16 @@ def scalar_curvature(hvec: jax.Array, N: jax.Array, curvature: str) -> jax.Array
     if curvature == "norm":
         return jnp.linalg.norm(hvec, axis=-1)
     raise OptionError(f"unknown curvature {curvature!r}; choose one of {CURVATURES}")
+
+
+def cotan_mean_curvature_vectors(V, F) -> jax.Array:
+    """``-Delta v (n,3)`` with the cotangent Laplacian of the mesh ``V (n,3), F (m,3)`` itself,
+    ``~ 2 H n``: the usual discrete mean curvature (Meyer et al. 2003), from positions alone (the
+    baseline of the paper's Figure 3, left). Same normalisation as :func:`mean_curvature_vectors`.
+    """
+    from .operators import LaplacianPattern, cotangent_laplacian, voronoi_areas
+
+    V, F = jnp.asarray(V), jnp.asarray(F)
+    n = V.shape[0]
+    L = cotangent_laplacian(V[F], LaplacianPattern.of(np.asarray(F), n))
+    return -(L @ V) / voronoi_areas(V[F], F, n)[:, None]

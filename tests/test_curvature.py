@@ -76,3 +76,11 @@ def test_exact_sphere_is_a_minimiser():
     # as printed, without the 1/2, far worse.
     assert err[0.9] > 2 * err[1.0] and err[1.1] > 2 * err[1.0]
     assert err[2.0] > 20 * err[1.0]
+
+
+def test_cotan_mean_curvature_on_a_sphere():
+    from curvejax.curvature import cotan_mean_curvature_vectors
+
+    V, F = gp.icosphere(4)
+    h = np.asarray(cotan_mean_curvature_vectors(3 * V, F))
+    np.testing.assert_allclose(np.median(np.einsum("ij,ij->i", h, V)), 2 / 3, rtol=1e-3)
