@@ -33,6 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .errors import OptionError
+from .operators import LaplacianPattern, cotangent_laplacian, voronoi_areas
 
 CURVATURES = ("signed", "norm")
 
@@ -71,8 +72,6 @@ def cotan_mean_curvature_vectors(V, F) -> jax.Array:
     ``~ 2 H n``: the usual discrete mean curvature (Meyer et al. 2003), from positions alone (the
     baseline of the paper's Figure 3, left). Same normalisation as :func:`mean_curvature_vectors`.
     """
-    from .operators import LaplacianPattern, cotangent_laplacian, voronoi_areas
-
     V, F = jnp.asarray(V), jnp.asarray(F)
     n = V.shape[0]
     L = cotangent_laplacian(V[F], LaplacianPattern.of(np.asarray(F), n))
