@@ -156,7 +156,7 @@ def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
     backend = default_backend() if solver == "auto" else solver
     _check_option("solver", backend, BACKENDS + ("auto",))
     keep: list = []
-    make = lambda A: spd_system(A, backend, keep)  # noqa: E731
+    make = lambda A, factors: spd_system(A, backend, keep, factors=factors)  # noqa: E731
     timings = {}
     c, n = len(problem.X_c), problem.n
     F = jnp.asarray(problem.F)
@@ -169,7 +169,7 @@ def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
     M1 = np.asarray(voronoi_areas(corners, F, n))
     Q1_ff, Q1_fc = split(biharmonic_matrix(L1, M1), c)
     clock("operators")
-    sys1 = make(Q1_ff)
+    sys1 = make(Q1_ff, (-L1[c:, c:], 1.0 / M1[c:]))
     clock("factorize")
     B1 = from_scipy(Q1_fc)
     V_star = propagate(sys1, B1, X_c)
@@ -182,19 +182,19 @@ def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
         M2 = np.asarray(A_star)
         Q2_ff, Q2_fc = split(biharmonic_matrix(L2, M2), c)
         clock("operators")
-        sys2 = make(Q2_ff)
+        sys2 = make(Q2_ff, (-L2[c:, c:], 1.0 / M2[c:]))
         clock("factorize")
     else:
         L2, M2, Q2_ff, Q2_fc, sys2 = L1, M1, Q1_ff, Q1_fc, sys1
 
-    Q, G = energy_matrices(L2, M2, energy)
+    Q, G, d = energy_matrices(L2, M2, energy)
     if soft_weight is None:
         k, w = c, None
     else:
         k = problem.n_hard
         w = soft_weights(problem.X_c, problem.constraint_edges, k, soft_weight, float(jnp.sum(A_star)))
     reuse = energy == "area" and w is None  # then the final matrix is the propagation matrix
-    es = energy_system(Q, G, problem.X_c, k, w, (lambda A: sys2) if reuse else make)
+    es = energy_system(Q, G, problem.X_c, k, w, (lambda A, f: sys2) if reuse else make, (L2, d))
     clock("factorize")
     model = Model(from_scipy(problem.S), X_c, V_star, A_star, F, sys2, from_scipy(Q2_fc), es,
                   curvature, method)

@@ -55,16 +55,17 @@ class EnergySystem:
     k: int = field(metadata=dict(static=True))
 
 
-def energy_matrices(L: sp.spmatrix, M: np.ndarray, energy: str) -> tuple[sp.csr_matrix, sp.csr_matrix]:
-    """``(Q (n,n), G (n,n))`` of the energy (see the module docstring)."""
+def energy_matrices(L: sp.spmatrix, M: np.ndarray, energy: str):
+    """``(Q (n,n), G (n,n), d (n,))`` of the energy (see the module docstring); ``Q = L diag(d) L``."""
     L = sp.csr_matrix(L)
     if energy == "area":
-        return sp.csr_matrix(L @ sp.diags(1.0 / M) @ L), L
-    if energy == "uniform":
-        abar = float(np.mean(M))
-        G = sp.csr_matrix(abar * (L @ sp.diags(1.0 / M)))
-        return sp.csr_matrix(G @ sp.diags(1.0 / M) @ L), G
-    raise OptionError(f"unknown energy {energy!r}; choose one of {ENERGIES}")
+        d = 1.0 / M
+    elif energy == "uniform":
+        d = float(np.mean(M)) / M**2
+    else:
+        raise OptionError(f"unknown energy {energy!r}; choose one of {ENERGIES}")
+    G = sp.csr_matrix(L @ sp.diags(d * M))  # L for the area energy, abar L M^-1 for uniform
+    return sp.csr_matrix(G @ sp.diags(1.0 / M) @ L), G, d
 
 
 def soft_weights(X_c: np.ndarray, curve_edges: np.ndarray, k: int, soft_weight: float,
@@ -85,11 +86,12 @@ def soft_weights(X_c: np.ndarray, curve_edges: np.ndarray, k: int, soft_weight: 
 
 
 def energy_system(Q: sp.spmatrix, G: sp.spmatrix, X_c: np.ndarray, k: int, w: np.ndarray | None,
-                  make_system) -> EnergySystem:
+                  make_system, factors) -> EnergySystem:
     """Eliminate the first ``k`` vertices (known) from the energy ``Q, G``.
 
     ``w (c,)``: soft penalties of the curve vertices (None for hard constraints, ``k = c``).
-    ``make_system(A)`` prepares the SciPy matrix ``A`` for solving (see ``solvers``).
+    ``make_system(A, factors)`` prepares the SciPy matrix ``A`` for solving (see ``solvers``);
+    ``factors = (L, d)`` with ``Q = L diag(d) L`` (the preconditioner of ``cg``).
     """
     Q = sp.csr_matrix(Q)
     n = Q.shape[0]
@@ -100,8 +102,9 @@ def energy_system(Q: sp.spmatrix, G: sp.spmatrix, X_c: np.ndarray, k: int, w: np
         pad[: len(w) - k] = w[k:]
         A = A + sp.diags(pad)
         rhs0[: len(w) - k] = w[k:, None] * X_c[k:]
-    return EnergySystem(make_system(sp.csr_matrix(A)), from_scipy(Q[k:, :k]), from_scipy(G[k:]),
-                        jnp.asarray(rhs0), k)
+    L, d = factors
+    system = make_system(sp.csr_matrix(A), (-sp.csr_matrix(L)[k:, k:], d[k:]))
+    return EnergySystem(system, from_scipy(Q[k:, :k]), from_scipy(G[k:]), jnp.asarray(rhs0), k)
 
 
 def solve_positions(es: EnergySystem, X_c: jax.Array, H: jax.Array) -> jax.Array:

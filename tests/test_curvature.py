@@ -59,7 +59,7 @@ def _solve_sphere(factor):
     L = to_scipy(cotangent_laplacian(V[F], LaplacianPattern.of(F, n)))
     M = np.asarray(voronoi_areas(jnp.asarray(V[F]), jnp.asarray(F), n))
     h = factor * np.einsum("ij,ij->i", _hvec(V, V, F), V)
-    Q, G = energy_matrices(L, M, "area")
+    Q, G, _ = energy_matrices(L, M, "area")
     import scipy.sparse.linalg as sla
 
     rhs = -(Q[free][:, fixed] @ V[fixed]) - (G @ (h[:, None] * V))[free]

@@ -24,10 +24,16 @@ from ..errors import OptionError, SolveError
 from ..operators import from_scipy
 from .cg import cg_solve
 from .direct import CholeskyFactor, direct_solve
+from .multigrid import Multigrid, multigrid, vcycle
 
 BACKENDS = ("direct", "cg")
-#: CG stops when every residual entry is below this times the largest right-hand side entry.
-CG_TOL = 1e-13
+#: CG stops when every residual entry is below this times the largest right-hand side entry;
+#: measured on a sphere network (5k unknowns, multilevel preconditioner): 103 iterations and
+#: a solution within 8e-12 (relative) of the direct solver's.
+CG_TOL = 1e-10
+#: CG's iteration limit with the multilevel preconditioner (it needs about a hundred); with
+#: Jacobi the limit is ten times the number of unknowns.
+CG_MAX_STEPS_MG = 2000
 
 
 def default_backend() -> str:
@@ -40,12 +46,15 @@ def default_backend() -> str:
 class SPDSystem:
     """A sparse SPD matrix ``A (u,u)`` ready to solve with.
 
-    ``handle``: the Cholesky factor's handle (``direct``), ``inv_diag (u,)``: the Jacobi
-    preconditioner (``cg``). ``backend``, ``tol`` and ``max_steps`` are static.
+    ``handle``: the Cholesky factor's handle (``direct``). For ``cg``, the preconditioner: with
+    ``A ~ L diag(d) L`` known, ``mg`` a V-cycle for ``L`` and ``d_inv (u,)`` (see
+    ``multigrid.py``); otherwise Jacobi, ``d_inv`` the inverse diagonal of ``A`` and no ``mg``.
+    ``backend``, ``tol`` and ``max_steps`` are static.
     """
 
     A: jsparse.BCOO
-    inv_diag: jax.Array
+    d_inv: jax.Array
+    mg: Multigrid | None
     handle: jax.Array
     backend: str = field(metadata=dict(static=True))
     tol: float = field(metadata=dict(static=True))
@@ -53,23 +62,38 @@ class SPDSystem:
 
 
 def spd_system(A: sp.spmatrix, backend: str, keep: list, tol: float = CG_TOL,
-               max_steps: int | None = None) -> SPDSystem:
+               max_steps: int | None = None, factors=None) -> SPDSystem:
     """Prepare ``A`` (SciPy, SPD) for ``backend``; a direct factor is appended to ``keep``,
-    which the caller must hold for as long as it solves."""
+    which the caller must hold for as long as it solves.
+
+    ``factors = (L, d)``, an SPD ``L (u,u)`` and ``d (u,)`` with ``A ~ L diag(d) L``, gives
+    ``cg`` its multilevel preconditioner; without it, ``cg`` uses Jacobi.
+    """
     if backend not in BACKENDS:
         raise OptionError(f"unknown solver {backend!r}; choose one of {BACKENDS} or 'auto'")
     if A.shape[0] == 0:
         raise SolveError("the system has no unknowns: every vertex is constrained")
     A = sp.csr_matrix(A)
-    handle = -1
+    handle, mg, d_inv = -1, None, 1.0 / A.diagonal()
     if backend == "direct":
         factor = CholeskyFactor(A)
         keep.append(factor)
         handle = factor.handle
+    elif factors is not None:
+        L, d = factors
+        mg, d_inv = multigrid(L), 1.0 / np.asarray(d)
     return SPDSystem(
-        from_scipy(A), jnp.asarray(1.0 / A.diagonal()), jnp.asarray(handle, dtype=jnp.int64),
-        backend, tol, max_steps if max_steps is not None else max(1000, 10 * A.shape[0]),
+        from_scipy(A), jnp.asarray(d_inv), mg, jnp.asarray(handle, dtype=jnp.int64),
+        backend, tol, max_steps if max_steps is not None else
+        (CG_MAX_STEPS_MG if mg is not None else max(1000, 10 * A.shape[0])),
     )
+
+
+def precondition(system: SPDSystem, r: jax.Array) -> jax.Array:
+    """The ``cg`` preconditioner applied to ``r (u,d)``: ``~ A^-1 r``."""
+    if system.mg is None:
+        return system.d_inv[:, None] * r
+    return vcycle(system.mg, system.d_inv[:, None] * vcycle(system.mg, r))
 
 
 def solve(system: SPDSystem, b: jax.Array, x0: jax.Array | None = None) -> jax.Array:
@@ -79,9 +103,18 @@ def solve(system: SPDSystem, b: jax.Array, x0: jax.Array | None = None) -> jax.A
     def inverse(_, r):
         if system.backend == "direct":
             return direct_solve(system.handle, r)
-        return cg_solve(matvec, system.inv_diag, r, x0, system.tol, system.max_steps)
+        return cg_solve(matvec, lambda v: precondition(system, v), r, x0, system.tol,
+                        system.max_steps)[0]
 
     return jax.lax.custom_linear_solve(matvec, b, inverse, symmetric=True)
+
+
+@jax.jit
+def cg_iterations(system: SPDSystem, b: jax.Array, x0: jax.Array | None = None):
+    """``(x, steps)``: one CG solve of ``A x = b`` that also reports its iteration count (for
+    benchmarks; not differentiable)."""
+    return cg_solve(lambda x: system.A @ x, lambda v: precondition(system, v), b, x0, system.tol,
+                    system.max_steps)
 
 
 def relative_residual(system: SPDSystem, x: jax.Array, b: jax.Array) -> float:

@@ -12,16 +12,20 @@ import jax.numpy as jnp
 import lineax as lx
 
 
-def cg_solve(matvec, inv_diag: jax.Array, b: jax.Array, x0: jax.Array | None, tol: float,
-             max_steps: int) -> jax.Array:
-    """Solve ``A x = b`` for ``b (n,d)`` with Jacobi-preconditioned CG; ``x0`` a warm start."""
+def cg_solve(matvec, precondition, b: jax.Array, x0: jax.Array | None, tol: float,
+             max_steps: int) -> tuple[jax.Array, jax.Array]:
+    """Solve ``A x = b`` for ``b (n,d)`` by CG: ``(x, steps)``.
+
+    ``matvec`` applies ``A``, ``precondition`` an SPD approximation of ``A^-1``; ``x0`` is a warm
+    start (None: zero).
+    """
     scale = jnp.maximum(jnp.max(jnp.abs(b)), jnp.finfo(b.dtype).tiny)
     structure = jax.ShapeDtypeStruct(b.shape, b.dtype)
     A = lx.FunctionLinearOperator(matvec, structure, tags=lx.positive_semidefinite_tag)
-    P = lx.DiagonalLinearOperator(jnp.broadcast_to(inv_diag[:, None], b.shape))
-    options = {"preconditioner": lx.TaggedLinearOperator(P, lx.positive_semidefinite_tag)}
+    P = lx.FunctionLinearOperator(precondition, structure, tags=lx.positive_semidefinite_tag)
+    options = {"preconditioner": P}
     if x0 is not None:
         options["y0"] = x0 / scale
     solver = lx.CG(rtol=tol, atol=tol, max_steps=max_steps)
     sol = lx.linear_solve(A, b / scale, solver, options=options, throw=False)
-    return sol.value * scale
+    return sol.value * scale, sol.stats["num_steps"]
