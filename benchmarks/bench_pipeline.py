@@ -1,0 +1,182 @@
+"""Time the pipeline per stage against libigl's biharmonic solve, from 2.5k to 160k vertices.
+
+    python benchmarks/bench_pipeline.py [--quick] [--runs N] [--out DIR] [--sizes 2500 10000 ...]
+    curvejax bench [same options]
+
+For the sphere and torus networks at spacings giving about 2.5k, 10k, 40k and 160k vertices:
+the whole ``surface()`` (warm: compiled once beforehand) and its stages; on the same mesh and
+constraints, ``igl.harmonic(V, F, b, bc, k=2)`` in the same process, and the ratio of our total
+to it; the same with ``laplacian="planar"`` (one factorisation); a re-solve for new normals (the
+jit-compiled ``fn`` of ``normals_to_vertices``, warm); one gradient of a scalar of ``fn``; the
+``cg`` path's iterations and time against ``direct``; and the process's peak memory. Each
+timing is the median of ``--runs`` runs.
+
+Writes DIR/bench_pipeline.json, DIR/bench_pipeline.md (default benchmarks/results/) and
+paper_figs/bench_scaling.png (time against vertices, log-log).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import statistics
+import time
+from pathlib import Path
+
+import igl
+import jax
+import jax.numpy as jnp
+import numpy as np
+from tqdm import tqdm
+
+import curvejax
+from curvejax import examples
+from curvejax.pipeline import Problem, build_model, discretize
+from curvejax.solvers import cg_iterations
+
+#: (network builder, spacing that gives REF_VERTICES vertices in all); n ~ 1 / h^2.
+SHAPES = {
+    "sphere": (lambda h: examples.sphere(spacing=h), examples.SPHERE_SPACING, 20348),
+    "torus": (lambda h: examples.torus(spacing=h), examples.TORUS_SPACING, 24887),
+}
+
+
+def _median_time(f, runs):
+    out, times = None, []
+    for _ in range(runs):
+        t = time.perf_counter()
+        out = f()
+        jax.block_until_ready(out)
+        times.append(time.perf_counter() - t)
+    return statistics.median(times), out
+
+
+def bench_one(shape: str, target: int, runs: int) -> dict:
+    make, h_ref, n_ref = SHAPES[shape]
+    h = h_ref * np.sqrt(n_ref / target)
+    net = make(h)
+    curvejax.surface(net)  # compile for this size
+    surfaces = []
+    total, s = _median_time(lambda: surfaces.append(curvejax.surface(net)) or surfaces[-1], runs)
+    stages = {k: statistics.median(x.timings[k] for x in surfaces) for k in s.timings}
+    curvejax.surface(net, laplacian="planar")
+    planar, _ = _median_time(lambda: curvejax.surface(net, laplacian="planar"), runs)
+
+    b = np.asarray(s.constrained)
+    igl_time, _ = _median_time(lambda: igl.harmonic(s.vertices, s.faces, b, s.vertices[b], 2), runs)
+
+    fn, n0 = curvejax.normals_to_vertices(net)
+    n1 = examples.perturb_normals(net, 5.0, seed=1).normals
+    fn(n0).block_until_ready()
+    resolve, _ = _median_time(lambda: fn(jnp.asarray(n1)), runs)
+    grad = jax.jit(jax.grad(lambda n: jnp.sum(fn(n)[:, 2] ** 2)))
+    grad(n0).block_until_ready()
+    gradient, _ = _median_time(lambda: grad(jnp.asarray(n1)), runs)
+
+    row = dict(shape=shape, spacing=h, n_vertices=len(s.vertices), n_constrained=len(b),
+               total=total, igl_harmonic=igl_time, ratio=total / igl_time,
+               planar_total=planar, planar_ratio=planar / igl_time,
+               resolve=resolve, resolve_ratio=resolve / igl_time,
+               gradient=gradient, gradient_per_resolve=gradient / resolve,
+               stages=stages)
+    row.update(_cg_against_direct(net, runs))
+    row["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    return row
+
+
+def _cg_against_direct(net, runs) -> dict:
+    """The final system solved by ``cg`` (cold and warm-started) and by ``direct``."""
+    problem = Problem.of(discretize(net))
+    out = {}
+    for backend in ("direct", "cg"):
+        model, keep, _ = build_model(problem, solver=backend)
+        fn = jax.jit(lambda n, model=model: curvejax.pipeline.vertices_from_normals(model, n))
+        n0 = jnp.asarray(net.normals)
+        fn(n0).block_until_ready()
+        out[f"{backend}_fn"], V = _median_time(lambda: fn(n0), runs)
+        if backend == "cg":
+            es = model.energy
+            b = es.rhs0 - es.B @ model.X_c[: es.k]  # a right-hand side of the final system's size
+            x, steps = cg_iterations(es.system, b)
+            _, warm_steps = cg_iterations(es.system, b * 1.01, x)
+            out.update(cg_iterations=int(steps), cg_warm_iterations=int(warm_steps))
+        del keep
+    return out
+
+
+def markdown(rows) -> str:
+    head = ("| shape | vertices | constrained | total (s) | igl.harmonic (s) | ratio | planar ratio "
+            "| re-solve / igl | gradient / re-solve | cg fn (s) | direct fn (s) | cg iters (warm) "
+            "| peak RSS (MB) |\n|" + "---|" * 13)
+    lines = [head]
+    for r in rows:
+        lines.append(
+            f"| {r['shape']} | {r['n_vertices']} | {r['n_constrained']} | {r['total']:.3f} "
+            f"| {r['igl_harmonic']:.3f} | {r['ratio']:.2f} | {r['planar_ratio']:.2f} "
+            f"| {r['resolve_ratio']:.3f} | {r['gradient_per_resolve']:.2f} | {r['cg_fn']:.3f} "
+            f"| {r['direct_fn']:.3f} | {r['cg_iterations']} ({r['cg_warm_iterations']}) "
+            f"| {r['peak_rss_mb']:.0f} |")
+    stages = sorted({k for r in rows for k in r["stages"]}, key=list(rows[0]["stages"]).index)
+    lines += ["", "Stages (s): | shape | vertices | " + " | ".join(stages) + " |",
+              "|" + "---|" * (len(stages) + 2)]
+    for r in rows:
+        lines.append(f"| {r['shape']} | {r['n_vertices']} | "
+                     + " | ".join(f"{r['stages'].get(k, 0):.3f}" for k in stages) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def plot(rows, path: Path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    for shape in sorted({r["shape"] for r in rows}):
+        rs = [r for r in rows if r["shape"] == shape]
+        n = [r["n_vertices"] for r in rs]
+        for key, style in (("total", "-o"), ("igl_harmonic", "--s"), ("resolve", ":^")):
+            ax.loglog(n, [r[key] for r in rs], style, label=f"{shape}: {key.replace('_', ' ')}")
+    ax.set_xlabel("vertices")
+    ax.set_ylabel("seconds (median)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+
+
+def growth_exponent(rows, shape, key="total") -> float:
+    """Least-squares slope of log time against log vertices from 10k vertices on."""
+    rs = [r for r in rows if r["shape"] == shape and r["n_vertices"] >= 8000]
+    if len(rs) < 2:
+        return float("nan")
+    return float(np.polyfit(np.log([r["n_vertices"] for r in rs]), np.log([r[key] for r in rs]), 1)[0])
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="2.5k and 10k vertices, 3 runs")
+    ap.add_argument("--runs", type=int, default=5)
+    ap.add_argument("--sizes", type=int, nargs="+", default=[2500, 10000, 40000, 160000])
+    ap.add_argument("--shapes", nargs="+", default=list(SHAPES))
+    ap.add_argument("--out", type=Path, default=Path("benchmarks/results"))
+    a = ap.parse_args(argv)
+    sizes, runs = ([2500, 10000], 3) if a.quick else (a.sizes, a.runs)
+    rows = [bench_one(shape, n, runs) for shape in a.shapes
+            for n in tqdm(sizes, desc=f"bench {shape}")]
+    a.out.mkdir(parents=True, exist_ok=True)
+    info = dict(rows=rows, backend=jax.default_backend(), devices=[str(d) for d in jax.devices()],
+                growth_exponent={s: growth_exponent(rows, s) for s in a.shapes})
+    (a.out / "bench_pipeline.json").write_text(json.dumps(info, indent=2) + "\n")
+    md = markdown(rows) + "\nGrowth exponent of the total from 10k vertices on: " + ", ".join(
+        f"{s} n^{e:.2f}" for s, e in info["growth_exponent"].items()) + "\n"
+    (a.out / "bench_pipeline.md").write_text(md)
+    plot(rows, Path("paper_figs/bench_scaling.png"))
+    print(md)
+
+
+if __name__ == "__main__":
+    main()
