@@ -1,14 +1,122 @@
-"""Laplacian baselines (paper Sections 4.2, 4.3) and libigl-style k-harmonic interpolation."""
+"""Laplacian baselines (paper Sections 4.2, 4.3) and libigl-style k-harmonic interpolation.
+
+The baselines of Table 1 and Figure 5 run on the same mesh and curve constraints as "ours",
+with the cotangent weights of the per-patch planar triangulations (the paper's, and those of
+``V*``). With ``L_s (n,n)`` the cotangent matrix, ``M (n,)`` the vertex areas and the ``c``
+curve vertices first, at positions ``X_c``:
+
+- ``"biharmonic"``: ``Delta^2 V = 0`` on the free vertices, curve positions fixed:
+  ``Q = L_s M^-1 L_s``; with the planar weights this is ``V*`` itself.
+- ``"triharmonic"``: ``Delta^3 V = 0``, curve positions fixed: ``Q = -L_s M^-1 L_s M^-1 L_s``.
+- ``"method4"``: equation (4) with ``k = 2`` (:func:`method4`): ``Delta^2 S = 0`` inside,
+  ``S = b0`` and ``Delta S = b1`` on the curves, ``b1`` cast as equality constraints.
+
+The first two are SPD systems of the same shape as the final solve of ours
+(``Q_ff V_f = -Q_fc X_c``, :func:`baseline_matrices`), so the pipeline eliminates, factorises
+and solves them with the same differentiable solvers. ``method4`` is an indefinite KKT system,
+factorised with SciPy's sparse LU on the host: it is not part of the differentiable map.
+"""
 
 from __future__ import annotations
 
+import igl
 import jax.numpy as jnp
 import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 
 from .errors import OptionError, SolveError
 from .operators import LaplacianPattern, cotangent_laplacian, to_scipy, voronoi_areas
-from .propagate import biharmonic_matrix
+from .propagate import biharmonic_matrix, split
 from .solvers import default_backend, spd_system, solve
+
+BASELINES = ("biharmonic", "triharmonic", "method4")
+#: Baselines solved on the host (SciPy) after the curvature, outside the JAX map of the normals.
+HOST_BASELINES = ("method4",)
+#: ``Delta v = b1`` is imposed at a curve vertex only when at least this many of its neighbours
+#: are free (see :func:`method4`).
+MIN_FREE_NEIGHBOURS = 3
+
+
+def laplacian_and_areas(C: np.ndarray, F: np.ndarray, n: int) -> tuple[sp.csr_matrix, np.ndarray]:
+    """``(L_s (n,n), M (n,))`` (SciPy, numpy) from the corner coordinates ``C (m,3,d)`` of the
+    faces ``F (m,3)`` (``operators.py``)."""
+    C = jnp.asarray(C)
+    L = to_scipy(cotangent_laplacian(C, LaplacianPattern.of(np.asarray(F), n)))
+    return L, np.asarray(voronoi_areas(C, jnp.asarray(F), n))
+
+
+def baseline_matrices(method: str, L: sp.spmatrix, M: np.ndarray) -> tuple[sp.csr_matrix, sp.csr_matrix]:
+    """``(Q (n,n), G (n,n))`` of a positions-only baseline in the form of the final solve
+    (``solve.py``): ``Q_ff V_f = -Q_fc X_c - (G H)_f`` with ``G = 0``. ``L (n,n)`` is ``L_s``,
+    ``M (n,)`` the vertex areas. ``"method4"`` shares the biharmonic operator here; its curvature
+    constraints are added by :func:`method4`."""
+    powers = {"biharmonic": 2, "triharmonic": 3, "method4": 2}
+    if method not in powers:
+        raise OptionError(f"unknown baseline {method!r}; choose one of {', '.join(map(repr, BASELINES))}")
+    n = L.shape[0]
+    return biharmonic_matrix(L, M, powers[method]), sp.csr_matrix((n, n))
+
+
+def method4(L: sp.spmatrix, M: np.ndarray, F: np.ndarray, X_c: np.ndarray, b1: np.ndarray) -> np.ndarray:
+    """``V (n,3)``: equation (4) with ``k = 2``, the curve vertices ``0..c-1`` fixed at
+    ``X_c (c,3)`` and their Laplacian prescribed as ``b1 (c,3)``.
+
+    Minimises the biharmonic energy ``sum_v A_v |Delta v|^2 = V^T L_s M^-1 L_s V`` (whose
+    Euler-Lagrange equations are ``Delta^2 V = 0`` on the free vertices) subject to
+    ``v = b0`` and ``(M^-1 L_s V)_v = b1_v`` at the curve vertices: the paper's "b1 cast as
+    equality constraints of the linear system", solved as the KKT system
+
+        [Q_ff  C^T] [V_f]   [-Q_fc X_c                 ]
+        [C     0  ] [ Λ ] = [M_c b1 - (L_s)_cc X_c      ]   with  C = (L_s)_cf,
+
+    with SciPy's sparse LU. ``L (n,n)`` is ``L_s``, ``M (n,)`` the vertex areas, ``F (m,3)``
+    the faces.
+
+    **Which rows.** The Laplacian of a curve vertex moves only through its free neighbours. A
+    curve vertex with none (a node whose corner triangles lie on the curves) cannot meet ``b1``;
+    one with one or two has its first ring pinned by ``b1`` together with its neighbours'
+    constraints, which is the "fixing of 1-ring positions" the paper avoids: measured on the
+    torus example (spacing 0.25), 12 curve vertices have no free neighbour and 38 two, and
+    keeping the latter makes the system near-singular (RMS distance 1.9e5 instead of 0.07). So
+    ``Delta v = b1`` is imposed at the curve vertices with at least
+    :data:`MIN_FREE_NEIGHBOURS` free neighbours that are not on the mesh boundary (where the
+    cotangent Laplacian is one-sided and not a mean curvature normal); every other curve
+    vertex keeps its position constraint only.
+
+    **What b1 is** (the paper does not say): the pipeline passes ``b1 = -h n*``, the mean
+    curvature normal of formula (1) (halved, ``hvec ~ -Delta v``, see ``curvature.py``) on
+    ``V*`` with the propagated normals ``N*``, reduced to its scalar ``h`` as for ours
+    (``curvature="signed"``: ``h = hvec . n*``): exactly the value energy (2) asks ``Delta v``
+    to take at the curve vertices.
+    """
+    L = sp.csr_matrix(L)
+    M = np.asarray(M, float)
+    X_c, b1 = np.asarray(X_c, float), np.asarray(b1, float)
+    c, n = len(X_c), L.shape[0]
+    Q_ff, Q_fc = split(biharmonic_matrix(L, M), c)
+    C_all = L[:c, c:]
+    border = np.zeros(n, bool)
+    flags = np.asarray(igl.is_border_vertex(np.asarray(F, np.int64)), bool)
+    border[: len(flags)] = flags
+    rows = np.flatnonzero((np.diff(C_all.indptr) >= MIN_FREE_NEIGHBOURS) & ~border[:c])
+    C = C_all[rows]
+    d = M[rows, None] * b1[rows] - L[rows][:, :c] @ X_c
+    # Constraint rows scaled to the energy's magnitude, for the LU's pivoting; the solution is
+    # unchanged (only the multipliers scale).
+    scale = np.abs(Q_ff.diagonal()).mean() / max(np.abs(C).max(), 1e-300)
+    K = sp.bmat([[Q_ff, scale * C.T], [scale * C, None]], format="csc")
+    rhs = np.vstack([-(Q_fc @ X_c), scale * d])
+    try:
+        x = spla.splu(K).solve(rhs)
+    except RuntimeError as e:
+        raise SolveError(f"method (4)'s KKT system is singular ({e}); the curvature constraints "
+                         "over-determine the first ring of the curves: use a finer spacing") from e
+    V_f = x[: n - c]
+    residual = np.abs(C @ V_f - d).max() / max(np.abs(d).max(), 1e-300)
+    if not np.isfinite(x).all() or residual > 1e-6:
+        raise SolveError(f"method (4)'s KKT solve is inaccurate (constraint residual {residual:.3g})")
+    return np.vstack([X_c, V_f])
 
 
 def harmonic(V: np.ndarray, F: np.ndarray, b: np.ndarray, bc: np.ndarray, k: int = 2,
@@ -30,10 +138,7 @@ def harmonic(V: np.ndarray, F: np.ndarray, b: np.ndarray, bc: np.ndarray, k: int
     if len(b) == 0:
         raise SolveError("harmonic needs at least one constrained vertex in b")
     free = np.setdiff1d(np.arange(n), b)
-    C = jnp.asarray(V[F])
-    L = to_scipy(cotangent_laplacian(C, LaplacianPattern.of(F, n)))
-    M = np.asarray(voronoi_areas(C, jnp.asarray(F), n))
-    Q = biharmonic_matrix(L, M, power=k)
+    Q = biharmonic_matrix(*laplacian_and_areas(V[F], F, n), power=k)
     keep: list = []
     system = spd_system(Q[free][:, free], default_backend() if solver == "auto" else solver, keep)
     W = np.empty((n, bc.shape[1]))

@@ -16,6 +16,7 @@ import numpy as np
 import scipy.sparse as sp
 from jax.experimental import sparse as jsparse
 
+from .baselines import BASELINES, HOST_BASELINES, baseline_matrices, laplacian_and_areas, method4
 from .curvature import CURVATURES, mean_curvature_vectors, normalize, scalar_curvature
 from .cycles import Cycles, find_cycles
 from .errors import OptionError, SolveError
@@ -58,7 +59,7 @@ def discretize(net: CurveNetwork, spacing: float | None = None) -> Discretizatio
 
 # -- the continuous part --------------------------------------------------------------------
 
-METHODS = ("ours", "biharmonic")
+METHODS = ("ours",) + BASELINES
 LAPLACIANS = ("initial", "planar")
 
 
@@ -101,9 +102,8 @@ def curvature_target(model: Model, N_star: jax.Array) -> jax.Array:
 
 @jax.jit
 def optimal_vertices(model: Model, N_star: jax.Array, h: jax.Array) -> jax.Array:
-    """``V (n,3)`` minimising energy (2) under the constraints (3) for ``N*`` and ``h``."""
-    if model.method == "biharmonic":
-        return model.V_star
+    """``V (n,3)`` minimising energy (2) under the constraints (3) for ``N*`` and ``h`` (or
+    solving the baseline ``model.method``, see ``baselines.py``)."""
     return solve_positions(model.energy, model.X_c, h[:, None] * N_star)
 
 
@@ -153,6 +153,8 @@ def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
     _check_option("laplacian", laplacian, LAPLACIANS)
     _check_option("curvature", curvature, CURVATURES)
     _check_option("energy", energy, ENERGIES)
+    if method != "ours" and soft_weight is not None:
+        raise OptionError(f"soft constraints (soft_weight) apply to method 'ours' only, not {method!r}")
     backend = default_backend() if solver == "auto" else solver
     _check_option("solver", backend, BACKENDS + ("auto",))
     keep: list = []
@@ -187,14 +189,20 @@ def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
     else:
         L2, M2, Q2_ff, Q2_fc, sys2 = L1, M1, Q1_ff, Q1_fc, sys1
 
-    Q, G = energy_matrices(L2, M2, energy)
+    if method == "ours":
+        Q, G = energy_matrices(L2, M2, energy)
+        # with area weights and hard constraints the final matrix is the propagation matrix
+        same = sys2 if energy == "area" and soft_weight is None else None
+    else:
+        # the baselines take the first (planar) weights, like V*, which "biharmonic" then is
+        Q, G = baseline_matrices(method, L1, M1)
+        same = sys1 if method in ("biharmonic",) + HOST_BASELINES else None
     if soft_weight is None:
         k, w = c, None
     else:
         k = problem.n_hard
         w = soft_weights(problem.X_c, problem.constraint_edges, k, soft_weight, float(jnp.sum(A_star)))
-    reuse = energy == "area" and w is None  # then the final matrix is the propagation matrix
-    es = energy_system(Q, G, problem.X_c, k, w, (lambda A: sys2) if reuse else make)
+    es = energy_system(Q, G, problem.X_c, k, w, make if same is None else (lambda A: same))
     clock("factorize")
     model = Model(from_scipy(problem.S), X_c, V_star, A_star, F, sys2, from_scipy(Q2_fc), es,
                   curvature, method)
@@ -264,12 +272,15 @@ def surface(net: CurveNetwork, spacing: float | None = None, method: str = "ours
     """Surface the curve network ``net`` (the paper's whole pipeline, Section 3.1).
 
     ``spacing``: resampling distance (default: the median input sample spacing). ``method``:
-    ``"ours"`` (energy (2)) or ``"biharmonic"`` (``V*`` itself). ``solver``: ``"direct"``,
-    ``"cg"`` or ``"auto"``. ``soft_weight``: None for hard constraints, else the dimensionless
-    weight of Section 4.5's soft constraints (see ``solve.py``). ``laplacian``: cotangent weights
-    from the propagated positions ``V*`` (``"initial"``) or the per-patch planar triangulations
-    (``"planar"``, the paper's). ``curvature``: ``"signed"`` or ``"norm"`` (``curvature.py``).
-    ``energy``: ``"area"`` or ``"uniform"`` (``solve.py``).
+    ``"ours"`` (energy (2)), or a baseline of Section 4.2 on the same mesh and constraints
+    (``baselines.py``): ``"biharmonic"`` (``V*`` itself), ``"triharmonic"``, ``"method4"``
+    (equation (4), k = 2). ``solver``: ``"direct"``, ``"cg"`` or ``"auto"``. ``soft_weight``:
+    None for hard constraints, else the dimensionless weight of Section 4.5's soft constraints
+    (see ``solve.py``; ours only). ``laplacian``: cotangent weights of ours from the propagated
+    positions ``V*`` (``"initial"``) or the per-patch planar triangulations (``"planar"``, the
+    paper's; the baselines always take these, as ``V*`` does). ``curvature``: ``"signed"`` or
+    ``"norm"`` (``curvature.py``; method4's ``b1`` too). ``energy``: ``"area"`` or ``"uniform"``
+    (``solve.py``; ours only).
     """
     options = dict(method=method, solver=solver, soft_weight=soft_weight, laplacian=laplacian,
                    curvature=curvature, energy=energy)
@@ -327,15 +338,19 @@ def _solve(problem: Problem, normals_in: np.ndarray, options: dict):
     clock = _Clock(timings)
     N_star = clock("normals", propagated_normals(model, jnp.asarray(normals_in)))
     h = clock("curvature", curvature_target(model, N_star))
-    V = clock("solve", optimal_vertices(model, N_star, h))
-    _check_final(model, N_star, h, V)
+    if model.method in HOST_BASELINES:
+        c = len(problem.X_c)
+        L, M = laplacian_and_areas(problem.corners, problem.F, problem.n)
+        b1 = -np.asarray(h[:c, None] * N_star[:c])
+        V = clock("solve", method4(L, M, problem.F, problem.X_c, b1))
+    else:
+        V = clock("solve", optimal_vertices(model, N_star, h))
+        _check_final(model, N_star, h, V)
     del keep
     return np.asarray(V), np.asarray(N_star), np.asarray(model.V_star), np.asarray(h), timings
 
 
 def _check_final(model: Model, N_star, h, V):
-    if model.method == "biharmonic":
-        return
     es = model.energy
     b = es.rhs0 - es.B @ model.X_c[: es.k] - es.G @ (h[:, None] * N_star)
     check_converged(es.system, V[es.k:], b, "final")
@@ -364,8 +379,12 @@ def normals_to_vertices(net: CurveNetwork, spacing: float | None = None, **optio
 
     Options as for :func:`surface`.
     """
+    options = {**DEFAULTS, **options}
+    if options["method"] in HOST_BASELINES:
+        raise OptionError(f"method {options['method']!r} is solved with SciPy outside JAX and has no "
+                          "differentiable map; use surface() for it")
     disc = discretize(net, spacing)
-    model, keep, _ = build_model(Problem.of(disc), **{**DEFAULTS, **options})
+    model, keep, _ = build_model(Problem.of(disc), **options)
     return NormalsToVertices(model, keep, disc), jnp.asarray(net.normals)
 
 
