@@ -104,7 +104,7 @@ def method4(L: sp.spmatrix, M: np.ndarray, F: np.ndarray, X_c: np.ndarray, b1: n
     d = M[rows, None] * b1[rows] - L[rows][:, :c] @ X_c
     # Constraint rows scaled to the energy's magnitude, for the LU's pivoting; the solution is
     # unchanged (only the multipliers scale).
-    scale = np.abs(Q_ff.diagonal()).mean() / max(np.abs(C).max(), 1e-300)
+    scale = np.abs(Q_ff.diagonal()).mean() / max(abs(C).max() if C.nnz else 1.0, 1e-300)
     K = sp.bmat([[Q_ff, scale * C.T], [scale * C, None]], format="csc")
     rhs = np.vstack([-(Q_fc @ X_c), scale * d])
     try:
@@ -113,7 +113,7 @@ def method4(L: sp.spmatrix, M: np.ndarray, F: np.ndarray, X_c: np.ndarray, b1: n
         raise SolveError(f"method (4)'s KKT system is singular ({e}); the curvature constraints "
                          "over-determine the first ring of the curves: use a finer spacing") from e
     V_f = x[: n - c]
-    residual = np.abs(C @ V_f - d).max() / max(np.abs(d).max(), 1e-300)
+    residual = np.abs(C @ V_f - d).max(initial=0.0) / max(np.abs(d).max(initial=0.0), 1e-300)
     if not np.isfinite(x).all() or residual > 1e-6:
         raise SolveError(f"method (4)'s KKT solve is inaccurate (constraint residual {residual:.3g})")
     return np.vstack([X_c, V_f])
