@@ -9,13 +9,14 @@ import jax
 # Biharmonic systems are far too ill-conditioned for float32: float64 before any array exists.
 jax.config.update("jax_enable_x64", True)
 
-from . import errors, examples  # noqa: E402
+from . import baselines, errors, examples, metrics  # noqa: E402
 from .io import read_mesh, read_net, write_mesh, write_net  # noqa: E402
 from .network import Curve, CurveNetwork  # noqa: E402
 from .pipeline import Surface, discretize, normals_to_vertices, surface, surface_mesh  # noqa: E402
 
 __all__ = [
-    "errors", "examples", "Curve", "CurveNetwork", "read_net", "write_net", "read_mesh",
-    "write_mesh", "discretize", "surface", "surface_mesh", "normals_to_vertices", "Surface",
+    "baselines", "errors", "examples", "metrics", "Curve", "CurveNetwork", "read_net", "write_net",
+    "read_mesh", "write_mesh", "discretize", "surface", "surface_mesh", "normals_to_vertices",
+    "Surface",
 ]
 __version__ = "0.1.0"

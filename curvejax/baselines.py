@@ -35,7 +35,7 @@ BASELINES = ("biharmonic", "triharmonic", "method4")
 HOST_BASELINES = ("method4",)
 #: ``Delta v = b1`` is imposed at a curve vertex only when at least this many of its neighbours
 #: are free (see :func:`method4`).
-MIN_FREE_NEIGHBOURS = 3
+MIN_FREE_NEIGHBOURS = 4
 
 
 def laplacian_and_areas(C: np.ndarray, F: np.ndarray, n: int) -> tuple[sp.csr_matrix, np.ndarray]:
@@ -75,13 +75,15 @@ def method4(L: sp.spmatrix, M: np.ndarray, F: np.ndarray, X_c: np.ndarray, b1: n
 
     **Which rows.** The Laplacian of a curve vertex moves only through its free neighbours. A
     curve vertex with none (a node whose corner triangles lie on the curves) cannot meet ``b1``;
-    one with one or two has its first ring pinned by ``b1`` together with its neighbours'
-    constraints, which is the "fixing of 1-ring positions" the paper avoids: measured on the
+    one with few has its first ring pinned by ``b1`` together with its neighbours'
+    constraints, which is the "fixing of 1-ring positions" the paper avoids. Measured on the
     torus example (spacing 0.25), 12 curve vertices have no free neighbour and 38 two, and
-    keeping the latter makes the system near-singular (RMS distance 1.9e5 instead of 0.07). So
+    keeping the latter makes the system near-singular (RMS distance 1.9e5 instead of 0.07). At
+    Table 1's sizes, requiring 3, 4 or 5 free neighbours gives RMS 0.0183, 0.0178, 0.0180 on
+    the sphere (5: no row left, the biharmonic) and 0.0746, 0.0704, 0.0747 on the torus, so
     ``Delta v = b1`` is imposed at the curve vertices with at least
-    :data:`MIN_FREE_NEIGHBOURS` free neighbours that are not on the mesh boundary (where the
-    cotangent Laplacian is one-sided and not a mean curvature normal); every other curve
+    :data:`MIN_FREE_NEIGHBOURS` = 4 free neighbours that are not on the mesh boundary (where
+    the cotangent Laplacian is one-sided and not a mean curvature normal); every other curve
     vertex keeps its position constraint only.
 
     **What b1 is** (the paper does not say): the pipeline passes ``b1 = -h n*``, the mean
@@ -89,6 +91,12 @@ def method4(L: sp.spmatrix, M: np.ndarray, F: np.ndarray, X_c: np.ndarray, b1: n
     ``V*`` with the propagated normals ``N*``, reduced to its scalar ``h`` as for ours
     (``curvature="signed"``: ``h = hvec . n*``): exactly the value energy (2) asks ``Delta v``
     to take at the curve vertices.
+
+    **Another reading, measured and not kept**: the mixed (Ciarlet-Raviart) splitting, where
+    ``b1`` is the value of ``U = Delta V`` on the curves in ``(L_s U)_f = 0``, is SPD and
+    well-posed but lets ``Delta V`` decay into the patches: RMS distance 0.040 on the sphere and
+    0.16 on the torus example (spacings 0.05 and 0.25), twice the biharmonic's 0.018 and 0.077,
+    where this KKT form gives 0.017 and 0.071.
     """
     L = sp.csr_matrix(L)
     M = np.asarray(M, float)

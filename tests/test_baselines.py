@@ -136,7 +136,7 @@ def test_method4_is_the_constrained_minimiser(cap):
     border = np.asarray(igl.is_border_vertex(F), bool)
     rows = [i for i in range(c) if np.count_nonzero(Ld[i, c:]) >= baselines.MIN_FREE_NEIGHBOURS
             and not border[i]]
-    assert len(rows) > 10  # the path's vertices have free neighbours on both sides
+    assert len(rows) >= 8  # the path's vertices, which have free neighbours on both sides
     C = Ld[rows][:, c:]
     d = M[rows, None] * b1[rows] - Ld[rows][:, :c] @ V[:c]
     Z = scipy.linalg.null_space(C)

@@ -41,3 +41,38 @@ def test_hausdorff_of_a_known_offset():
     Q = P + [0, 0, 0.3]
     assert metrics.hausdorff(P, Fp, Q, Fp) == pytest.approx(0.3, abs=1e-12)
     assert metrics.hausdorff(P, Fp, P, Fp) == 0.0
+
+
+def test_hausdorff_is_point_to_triangle():
+    # the same square cut along either diagonal, and finer: every vertex of one lies on the
+    # other, so the distance is 0, where a vertex-to-vertex distance would not be
+    P = np.array([[0.0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]])
+    Q = np.r_[P, [[0.5, 0.5, 0.0], [0.5, 0, 0]]]
+    F1 = np.array([[0, 1, 2], [0, 2, 3]])
+    F2 = np.array([[0, 5, 4], [5, 1, 4], [1, 2, 4], [2, 3, 4], [3, 0, 4]])
+    assert metrics.hausdorff(P, F1, Q, F2) < 1e-15
+    # lifting the centre of the second by 0.2: the farthest point is that vertex, 0.2 above
+    Q[4, 2] = 0.2
+    assert metrics.hausdorff(P, F1, Q, F2) == pytest.approx(0.2, rel=1e-12)
+
+
+def test_mean_curvature_and_normal_angle_on_a_sphere():
+    V, F = gp.icosphere(4)
+    H = metrics.mean_curvature(2.0 * V, F)
+    assert np.abs(H - 0.5).max() < 1e-4  # H = 1/r, the cotan formula is accurate on icospheres
+    assert np.abs(metrics.mean_curvature(V, F[:, ::-1]) + 1).max() < 1e-4  # inward faces: H < 0
+    # a cap: boundary vertices get no curvature
+    cap = F[(V[F][:, :, 2] > 0).all(1)]
+    Hc = metrics.mean_curvature(V, cap)
+    border = np.asarray(__import__("igl").boundary_loop(cap))
+    assert np.isnan(Hc[border]).all()
+    inner = np.setdiff1d(np.unique(cap), border)
+    assert np.abs(Hc[inner] - 1).max() < 1e-4
+    # the exact normals deviate from the mesh's by the discretisation only; a rotation of the
+    # normals by 10 degrees about the x axis shows up as 10 degrees at the poles
+    assert metrics.normal_angle(V, V, F).max() < 0.5
+    t = np.radians(10)
+    R = np.array([[1, 0, 0], [0, np.cos(t), -np.sin(t)], [0, np.sin(t), np.cos(t)]])
+    a = metrics.normal_angle(V @ R.T, V, F)
+    pole = np.argmax(V[:, 2])
+    assert a[pole] == pytest.approx(10, abs=0.5)

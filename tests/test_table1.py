@@ -1,0 +1,42 @@
+"""experiments/table1.py: the CSV schema, and ours ranked first on both shapes."""
+
+import csv
+import runpy
+from pathlib import Path
+
+import pytest
+
+TABLE1 = runpy.run_path(str(Path(__file__).resolve().parents[1] / "experiments" / "table1.py"))
+
+
+def _check(rows, out):
+    with open(out / "table1.csv", newline="") as f:
+        reader = csv.DictReader(f)
+        assert tuple(reader.fieldnames) == ("shape", "method", "n_free", "n_constrained", "min",
+                                            "max", "mean", "rms")
+        read = list(reader)
+    assert [(r["shape"], r["method"]) for r in read] == [
+        (s, m) for s in ("sphere", "torus") for m in ("ours", "method4", "biharmonic", "triharmonic")]
+    for r in read:
+        assert int(r["n_free"]) > 0 and int(r["n_constrained"]) > 0
+        assert 0 <= float(r["min"]) <= float(r["mean"]) <= float(r["rms"]) <= float(r["max"])
+    for shape in ("sphere", "torus"):
+        mine = {r["method"]: float(r["rms"]) for r in read if r["shape"] == shape}
+        assert min(mine, key=mine.get) == "ours", (shape, mine)
+    md = (out / "table1.md").read_text()
+    assert "paper: RMS / ours" in md and "4.9x" in md and "3.2x" in md  # the paper's ratios
+    return {(r["shape"], r["method"]): float(r["rms"]) for r in read}
+
+
+def test_coarse_table_schema_and_ranking(tmp_path):
+    # coarser than --quick, without the notes' extra runs: the schema, and ours first
+    rows = TABLE1["run"](out=tmp_path, spacings={"sphere": 0.1, "torus": 0.4}, notes=False)
+    assert len(rows) == 8
+    _check(rows, tmp_path)
+
+
+@pytest.mark.slow
+def test_full_table(tmp_path):
+    rms = _check(TABLE1["run"](out=tmp_path), tmp_path)
+    # within the paper's figures for ours (measured 0.00043 and 0.0045)
+    assert rms["sphere", "ours"] <= 0.0343 and rms["torus", "ours"] <= 0.1464
