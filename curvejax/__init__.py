@@ -13,9 +13,12 @@ from . import errors, examples  # noqa: E402
 from .io import read_mesh, read_net, write_mesh, write_net  # noqa: E402
 from .network import Curve, CurveNetwork  # noqa: E402
 from .pipeline import Surface, discretize, normals_to_vertices, surface, surface_mesh  # noqa: E402
+from .sensitivity import sensitivity  # noqa: E402
+from .calibrate import CalibrationResult, calibrate_normals  # noqa: E402
 
 __all__ = [
     "errors", "examples", "Curve", "CurveNetwork", "read_net", "write_net", "read_mesh",
     "write_mesh", "discretize", "surface", "surface_mesh", "normals_to_vertices", "Surface",
+    "sensitivity", "calibrate_normals", "CalibrationResult",
 ]
 __version__ = "0.1.0"

@@ -274,10 +274,8 @@ def surface(net: CurveNetwork, spacing: float | None = None, method: str = "ours
     options = dict(method=method, solver=solver, soft_weight=soft_weight, laplacian=laplacian,
                    curvature=curvature, energy=energy)
     disc = discretize(net, spacing)
-    tess = disc.tessellation
-    V, N_star, V_star, h, timings = _solve(Problem.of(disc), net.normals, options)
-    return Surface(V, tess.F, tess.constrained, N_star, V_star, h, {**disc.timings, **timings},
-                   options, tess.fallback, disc.resampling.spacing)
+    model, keep, timings = build_model(Problem.of(disc), **options)
+    return NormalsToVertices(model, keep, disc, options).surface(net.normals, {**disc.timings, **timings})
 
 
 def surface_mesh(V0: np.ndarray, F: np.ndarray, b: np.ndarray, positions: np.ndarray,
@@ -324,12 +322,18 @@ def surface_mesh(V0: np.ndarray, F: np.ndarray, b: np.ndarray, positions: np.nda
 def _solve(problem: Problem, normals_in: np.ndarray, options: dict):
     """Build the model and run the continuous stages once: ``(V, N*, V*, h, timings)``."""
     model, keep, timings = build_model(problem, **options)
+    out = _evaluate(model, normals_in, timings)
+    del keep
+    return out
+
+
+def _evaluate(model: Model, normals_in, timings: dict):
+    """Run the continuous stages of ``model`` once, checked: ``(V, N*, V*, h, timings)``."""
     clock = _Clock(timings)
     N_star = clock("normals", propagated_normals(model, jnp.asarray(normals_in)))
     h = clock("curvature", curvature_target(model, N_star))
     V = clock("solve", optimal_vertices(model, N_star, h))
     _check_final(model, N_star, h, V)
-    del keep
     return np.asarray(V), np.asarray(N_star), np.asarray(model.V_star), np.asarray(h), timings
 
 
@@ -348,14 +352,24 @@ class NormalsToVertices:
 
     A pure JAX function of the input normals for a fixed network topology (all discrete work
     and factorisations done once); it holds its model and factors. Attributes: ``model``,
-    ``discretization``.
+    ``discretization``, ``options``.
     """
 
-    def __init__(self, model: Model, keep: list, disc: Discretization):
-        self.model, self._keep, self.discretization = model, keep, disc
+    def __init__(self, model: Model, keep: list, disc: Discretization, options: dict):
+        self.model, self._keep, self.discretization, self.options = model, keep, disc, options
 
     def __call__(self, normals: jax.Array) -> jax.Array:
         return vertices_from_normals(self.model, normals)
+
+    def surface(self, normals, timings: dict | None = None) -> Surface:
+        """The :class:`Surface` of the input normals ``normals (P,3)``, as :func:`surface`
+        would make it for this network with these normals, from this map's factors; the
+        stages' seconds are added to ``timings``."""
+        disc = self.discretization
+        tess = disc.tessellation
+        V, N_star, V_star, h, timings = _evaluate(self.model, jnp.asarray(normals), dict(timings or {}))
+        return Surface(V, tess.F, tess.constrained, N_star, V_star, h, timings, self.options,
+                       tess.fallback, disc.resampling.spacing)
 
 
 def normals_to_vertices(net: CurveNetwork, spacing: float | None = None, **options):
@@ -365,8 +379,9 @@ def normals_to_vertices(net: CurveNetwork, spacing: float | None = None, **optio
     Options as for :func:`surface`.
     """
     disc = discretize(net, spacing)
-    model, keep, _ = build_model(Problem.of(disc), **{**DEFAULTS, **options})
-    return NormalsToVertices(model, keep, disc), jnp.asarray(net.normals)
+    options = {**DEFAULTS, **options}
+    model, keep, _ = build_model(Problem.of(disc), **options)
+    return NormalsToVertices(model, keep, disc, options), jnp.asarray(net.normals)
 
 
 #: The default options of :func:`surface` (and of the CLI), read off its signature.

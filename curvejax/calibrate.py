@@ -1,0 +1,200 @@
+"""Calibration of the input normals: the normals whose surface best fits measured points.
+
+For a sensor whose normals are biased or noisy, but whose surface was also sampled (a scan,
+a touch probe), :func:`calibrate_normals` minimises over the input normals ``n (P,3)``
+
+    E(n) = (1/T) sum_t d(p_t, surface(n))^2,
+
+the mean squared distance from the target points ``p (T,3)`` to the output triangle mesh
+(point-to-triangle, not point-to-vertex: the nearest vertex is up to half an edge away even on
+the exact surface, a floor far above the errors being corrected; on Table 1's sphere with exact
+normals the nearest-vertex RMS is ~30x the point-to-triangle RMS).
+
+**Normals stay unit**: each one is rotated, ``n_i = R(ω_i) n_i^0`` (``sensitivity.rotate``),
+by a rotation vector in its tangent plane, ``ω_i = θ_i1 e1_i + θ_i2 e2_i`` (``e1, e2`` a
+tangent frame of the starting normal): ``θ (P,2)`` are the unknowns, two per normal, with
+``|θ_i|`` the angle turned; no projection, no constraint.
+
+**Nearest triangles.** The distance to the mesh is the minimum over its triangles; each target
+considers only the ``CANDIDATES`` triangles whose centroids were nearest on the starting
+surface (a k-d tree, once), so the minimum is taken inside the compiled loop with fixed shapes
+and switches triangle as the surface moves. :attr:`CalibrationResult.fit_rms` is re-measured
+exactly (libigl, every triangle) on the result, which checks that the candidates sufficed.
+
+The optimiser is optimistix's L-BFGS (or BFGS), stepped by ``solver.step`` inside one
+``jax.lax.scan`` compiled once per mesh size: each step is one evaluation of the loss and, when
+the line search accepts, its gradient; every solve reuses the factorisations made once when
+the map was built.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from functools import partial
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+from scipy.spatial import cKDTree
+
+from .errors import OptionError
+from .geometry import tangent_basis
+from .metrics import point_mesh_distance
+from .network import CurveNetwork
+from .pipeline import NormalsToVertices, Surface, vertices_from_normals
+from .sensitivity import normals_map, rotate
+
+#: Optimisers by name: optimistix's minimisers (``rtol``, ``atol`` on the step and the loss).
+METHODS = {"lbfgs": optx.LBFGS, "bfgs": optx.BFGS}
+#: Triangles each target point may be nearest to (see the module docstring).
+CANDIDATES = 8
+#: Stop when a step changes the unknowns (radians) and the loss (in units of the spacing
+#: squared) by less than this, relative and absolute; otherwise ``steps`` is the budget.
+TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class CalibrationResult:
+    """The result of :func:`calibrate_normals` (numpy arrays).
+
+    ``normals (P,3)``: the calibrated unit input normals. ``history (s,)``: the loss ``E``
+    (mean squared point-to-triangle distance, length units squared) of the accepted iterate
+    after each of the ``s`` steps taken; ``history[0]`` is the starting loss. ``trajectory
+    (s,P,3)``: the accepted normals after each step. ``surface``: the surface of ``normals``.
+    ``fit_rms``: ``sqrt(E)`` at the result measured exactly over every triangle (libigl);
+    ``seconds``: the time of the optimisation loop (compilation included on a first call).
+    """
+
+    normals: np.ndarray
+    history: np.ndarray
+    surface: Surface
+    trajectory: np.ndarray
+    fit_rms: float
+    seconds: float
+
+    @property
+    def steps(self) -> int:
+        return len(self.history)
+
+
+def point_triangle_squared_distance(p: jax.Array, a: jax.Array, b: jax.Array, c: jax.Array) -> jax.Array:
+    """``d^2 (...)``: squared distance from points ``p (...,3)`` to triangles ``(a, b, c)``
+    (each ``(...,3)``).
+
+    The plane distance where the projection of ``p`` falls inside the triangle, else the
+    nearest of the three edges. Squared throughout: differentiable wherever the nearest
+    feature is unique, with no square root at zero distance.
+    """
+    ab, ac, ap = b - a, c - a, p - a
+    n = jnp.cross(ab, ac)
+    nn = jnp.sum(n * n, -1)
+    beta = jnp.sum(jnp.cross(ap, ac) * n, -1) / nn
+    gamma = jnp.sum(jnp.cross(ab, ap) * n, -1) / nn
+    inside = (beta >= 0) & (gamma >= 0) & (beta + gamma <= 1)
+    plane = jnp.sum(ap * n, -1) ** 2 / nn
+
+    def segment(q, e):  # squared distance from p to the segment q + [0,1] e
+        t = jnp.clip(jnp.sum((p - q) * e, -1) / jnp.sum(e * e, -1), 0.0, 1.0)
+        d = p - q - t[..., None] * e
+        return jnp.sum(d * d, -1)
+
+    edges = jnp.minimum(jnp.minimum(segment(a, ab), segment(a, ac)), segment(b, c - b))
+    return jnp.where(inside, plane, edges)
+
+
+def fit_loss(V: jax.Array, F: jax.Array, targets: jax.Array, candidates: jax.Array) -> jax.Array:
+    """``E``: the mean over ``targets (T,3)`` of the squared distance to the nearest of their
+    ``candidates (T,K)`` faces of the mesh ``V (n,3)``, ``F (m,3)``."""
+    X = V[F[candidates]]  # (T,K,3,3)
+    d2 = point_triangle_squared_distance(targets[:, None], X[..., 0, :], X[..., 1, :], X[..., 2, :])
+    return jnp.mean(jnp.min(d2, -1))
+
+
+def nearest_faces(V: np.ndarray, F: np.ndarray, targets: np.ndarray, count: int = CANDIDATES) -> np.ndarray:
+    """``(T,count)``: the faces of ``V (n,3)``, ``F (m,3)`` whose centroids are nearest to each
+    of ``targets (T,3)``."""
+    count = min(count, len(F))
+    _, idx = cKDTree(np.asarray(V)[F].mean(1)).query(targets, k=count)
+    return np.asarray(idx, np.int64).reshape(len(targets), count)
+
+
+def tangent_normals(start: jax.Array, frames: tuple[jax.Array, jax.Array], theta: jax.Array) -> jax.Array:
+    """``(P,3)``: the unit normals ``start (P,3)`` rotated by the tangent rotation vectors
+    ``θ_1 e1 + θ_2 e2`` (``theta (P,2)``, ``frames = (e1, e2)``, each ``(P,3)``)."""
+    e1, e2 = frames
+    return rotate(start, theta[:, :1] * e1 + theta[:, 1:] * e2)
+
+
+@partial(jax.jit, static_argnames=("steps", "method"))
+def _minimise(model, start, frames, targets, candidates, scale, steps: int, method: str):
+    """``(θ (steps,P,2), loss (steps,), taken)``: ``steps`` optimiser steps from ``θ = 0``."""
+
+    def loss(theta, _):
+        V = vertices_from_normals(model, tangent_normals(start, frames, theta))
+        return fit_loss(V, model.F, targets, candidates) / scale, None
+
+    solver = METHODS[method](rtol=TOL, atol=TOL)
+    y0 = jnp.zeros((start.shape[0], 2), start.dtype)
+    tags = frozenset()
+    f_struct = jax.ShapeDtypeStruct((), start.dtype)
+    state = solver.init(loss, y0, None, {}, f_struct, None, tags)
+    dynamic, static = eqx.partition(state, eqx.is_array)
+
+    def advance(y, dynamic):
+        y, state, _ = solver.step(loss, y, None, {}, eqx.combine(static, dynamic), tags)
+        return y, eqx.partition(state, eqx.is_array)[0]
+
+    def body(carry, _):
+        y, dynamic, done, taken = carry
+        y, dynamic = jax.lax.cond(done, lambda y, d: (y, d), advance, y, dynamic)
+        state = eqx.combine(static, dynamic)
+        stop, result = solver.terminate(loss, y, None, {}, state, tags)
+        stopped = done | stop | (result != optx.RESULTS.successful)
+        return (y, dynamic, stopped, taken + jnp.where(done, 0, 1)), (y, state.f_info.f)
+
+    carry = (y0, dynamic, jnp.array(False), jnp.array(0))
+    (_, _, _, taken), (thetas, losses) = jax.lax.scan(body, carry, length=steps)
+    return thetas, losses * scale, taken
+
+
+def calibrate_normals(net: CurveNetwork, target_points, spacing: float | None = None,
+                      steps: int = 100, method: str = "lbfgs", *, fn: NormalsToVertices | None = None,
+                      **options) -> CalibrationResult:
+    """Input normals whose surface best fits ``target_points (T,3)``, starting from ``net``'s.
+
+    Minimises the mean squared point-to-triangle distance from the targets to the surface over
+    unit input normals (module docstring) with ``steps`` steps of ``method`` (``"lbfgs"`` or
+    ``"bfgs"``); it stops earlier once a step changes nothing. ``spacing`` and ``options`` as
+    for :func:`curvejax.surface`; ``fn`` (from :func:`curvejax.normals_to_vertices` on a
+    network with the same points and curves) reuses its factorisations.
+    """
+    if method not in METHODS:
+        raise OptionError(f"unknown method {method!r}; choose one of {', '.join(map(repr, METHODS))}")
+    if not (isinstance(steps, (int, np.integer)) and steps >= 1):
+        raise OptionError(f"steps must be a positive integer; got {steps!r}")
+    targets = np.asarray(target_points, dtype=float)
+    if targets.ndim != 2 or targets.shape[1] != 3 or len(targets) == 0 or not np.isfinite(targets).all():
+        raise OptionError(f"target_points must be a finite, non-empty (T,3) array; got shape {targets.shape}")
+    fn = normals_map(net, spacing, fn, options)
+    F = np.asarray(fn.model.F)
+    start = jnp.asarray(net.normals)
+    frames = tuple(jnp.asarray(e) for e in tangent_basis(net.normals))
+    candidates = nearest_faces(np.asarray(fn(start)), F, targets)
+    # The loss in units of the spacing squared: dimensionless, so the tolerances and the
+    # optimiser's first (unit) step mean the same at every scale.
+    scale = fn.discretization.resampling.spacing ** 2
+    t = time.perf_counter()
+    thetas, losses, taken = jax.block_until_ready(
+        _minimise(fn.model, start, frames, jnp.asarray(targets), jnp.asarray(candidates), scale,
+                  int(steps), method))
+    seconds = time.perf_counter() - t
+    taken = int(taken)
+    trajectory = jax.vmap(lambda th: tangent_normals(start, frames, th))(thetas[:taken])
+    normals = np.asarray(trajectory[-1])
+    surface = fn.surface(normals)
+    fit_rms = float(np.sqrt(np.mean(point_mesh_distance(targets, surface.vertices, surface.faces) ** 2)))
+    return CalibrationResult(normals, np.asarray(losses[:taken]), surface, np.asarray(trajectory),
+                             fit_rms, seconds)
