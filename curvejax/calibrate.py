@@ -8,7 +8,7 @@ a touch probe), :func:`calibrate_normals` minimises over the input normals ``n (
 the mean squared distance from the target points ``p (T,3)`` to the output triangle mesh
 (point-to-triangle, not point-to-vertex: the nearest vertex is up to half an edge away even on
 the exact surface, a floor far above the errors being corrected; on Table 1's sphere with exact
-normals the nearest-vertex RMS is ~30x the point-to-triangle RMS).
+normals the nearest-vertex RMS is ~20x the point-to-triangle RMS).
 
 **Normals stay unit**: each one is rotated, ``n_i = R(ω_i) n_i^0`` (``sensitivity.rotate``),
 by a rotation vector in its tangent plane, ``ω_i = θ_i1 e1_i + θ_i2 e2_i`` (``e1, e2`` a
@@ -44,7 +44,7 @@ from .errors import OptionError
 from .geometry import tangent_basis
 from .metrics import point_mesh_distance
 from .network import CurveNetwork
-from .pipeline import NormalsToVertices, Surface, vertices_from_normals
+from .pipeline import Model, NormalsToVertices, Surface, vertices_from_normals
 from .sensitivity import normals_map, rotate
 
 #: Optimisers by name: optimistix's minimisers (``rtol``, ``atol`` on the step and the loss).
@@ -121,38 +121,68 @@ def nearest_faces(V: np.ndarray, F: np.ndarray, targets: np.ndarray, count: int 
     return np.asarray(idx, np.int64).reshape(len(targets), count)
 
 
-def tangent_normals(start: jax.Array, frames: tuple[jax.Array, jax.Array], theta: jax.Array) -> jax.Array:
-    """``(P,3)``: the unit normals ``start (P,3)`` rotated by the tangent rotation vectors
-    ``θ_1 e1 + θ_2 e2`` (``theta (P,2)``, ``frames = (e1, e2)``, each ``(P,3)``)."""
-    e1, e2 = frames
-    return rotate(start, theta[:, :1] * e1 + theta[:, 1:] * e2)
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class Fit:
+    """The calibration problem as a pytree: the map's ``model``, the starting unit normals
+    ``start (P,3)`` with their tangent frames ``e1, e2 (P,3)``, the ``targets (T,3)`` and
+    their ``candidates (T,K)`` faces (module docstring)."""
+
+    model: Model
+    start: jax.Array
+    e1: jax.Array
+    e2: jax.Array
+    targets: jax.Array
+    candidates: jax.Array
+
+    @classmethod
+    def of(cls, fn: NormalsToVertices, start, targets) -> "Fit":
+        """The problem of fitting ``fn``'s surface to ``targets (T,3)`` from the normals
+        ``start (P,3)``; candidate faces from the surface of ``start``."""
+        start = np.asarray(start, dtype=float)
+        e1, e2 = tangent_basis(start)
+        candidates = nearest_faces(np.asarray(fn(jnp.asarray(start))), np.asarray(fn.model.F), targets)
+        return cls(fn.model, *map(jnp.asarray, (start, e1, e2, targets, candidates)))
+
+    def normals(self, theta: jax.Array) -> jax.Array:
+        """``(P,3)``: the starting normals rotated by the tangent rotation vectors
+        ``θ_1 e1 + θ_2 e2``, ``theta (P,2)``; ``|θ_i|`` is the angle normal ``i`` turns."""
+        return rotate(self.start, theta[:, :1] * self.e1 + theta[:, 1:] * self.e2)
+
+    def loss(self, theta: jax.Array) -> jax.Array:
+        """``E``: the mean squared distance from the targets to the surface of
+        ``normals(theta)`` (over each target's candidate faces)."""
+        V = vertices_from_normals(self.model, self.normals(theta))
+        return fit_loss(V, self.model.F, self.targets, self.candidates)
 
 
 @partial(jax.jit, static_argnames=("steps", "method"))
-def _minimise(model, start, frames, targets, candidates, scale, steps: int, method: str):
-    """``(θ (steps,P,2), loss (steps,), taken)``: ``steps`` optimiser steps from ``θ = 0``."""
+def _minimise(fit: Fit, scale, steps: int, method: str):
+    """``(θ (steps,P,2), E (steps,), taken)``: ``steps`` optimiser steps on ``fit.loss / scale``
+    from ``θ = 0``; after the solver stops, the remaining steps repeat its result."""
 
-    def loss(theta, _):
-        V = vertices_from_normals(model, tangent_normals(start, frames, theta))
-        return fit_loss(V, model.F, targets, candidates) / scale, None
+    def objective(theta, _):
+        return fit.loss(theta) / scale, None
 
     solver = METHODS[method](rtol=TOL, atol=TOL)
-    y0 = jnp.zeros((start.shape[0], 2), start.dtype)
+    y0 = jnp.zeros((fit.start.shape[0], 2), fit.start.dtype)
     tags = frozenset()
-    f_struct = jax.ShapeDtypeStruct((), start.dtype)
-    state = solver.init(loss, y0, None, {}, f_struct, None, tags)
+    f_struct = jax.ShapeDtypeStruct((), fit.start.dtype)
+    state = solver.init(objective, y0, None, {}, f_struct, None, tags)
+    # The scan carries the state's arrays; its static part (jaxprs of operators) stays fixed.
     dynamic, static = eqx.partition(state, eqx.is_array)
 
     def advance(y, dynamic):
-        y, state, _ = solver.step(loss, y, None, {}, eqx.combine(static, dynamic), tags)
+        y, state, _ = solver.step(objective, y, None, {}, eqx.combine(static, dynamic), tags)
         return y, eqx.partition(state, eqx.is_array)[0]
 
     def body(carry, _):
         y, dynamic, done, taken = carry
         y, dynamic = jax.lax.cond(done, lambda y, d: (y, d), advance, y, dynamic)
         state = eqx.combine(static, dynamic)
-        stop, result = solver.terminate(loss, y, None, {}, state, tags)
+        stop, result = solver.terminate(objective, y, None, {}, state, tags)
         stopped = done | stop | (result != optx.RESULTS.successful)
+        # f_info.f: the loss of the accepted iterate y (quasi-Newton solvers' state)
         return (y, dynamic, stopped, taken + jnp.where(done, 0, 1)), (y, state.f_info.f)
 
     carry = (y0, dynamic, jnp.array(False), jnp.array(0))
@@ -179,22 +209,16 @@ def calibrate_normals(net: CurveNetwork, target_points, spacing: float | None = 
     if targets.ndim != 2 or targets.shape[1] != 3 or len(targets) == 0 or not np.isfinite(targets).all():
         raise OptionError(f"target_points must be a finite, non-empty (T,3) array; got shape {targets.shape}")
     fn = normals_map(net, spacing, fn, options)
-    F = np.asarray(fn.model.F)
-    start = jnp.asarray(net.normals)
-    frames = tuple(jnp.asarray(e) for e in tangent_basis(net.normals))
-    candidates = nearest_faces(np.asarray(fn(start)), F, targets)
+    fit = Fit.of(fn, net.normals, targets)
     # The loss in units of the spacing squared: dimensionless, so the tolerances and the
     # optimiser's first (unit) step mean the same at every scale.
     scale = fn.discretization.resampling.spacing ** 2
     t = time.perf_counter()
-    thetas, losses, taken = jax.block_until_ready(
-        _minimise(fn.model, start, frames, jnp.asarray(targets), jnp.asarray(candidates), scale,
-                  int(steps), method))
+    thetas, losses, taken = jax.block_until_ready(_minimise(fit, scale, int(steps), method))
     seconds = time.perf_counter() - t
     taken = int(taken)
-    trajectory = jax.vmap(lambda th: tangent_normals(start, frames, th))(thetas[:taken])
-    normals = np.asarray(trajectory[-1])
-    surface = fn.surface(normals)
+    trajectory = np.asarray(jax.vmap(fit.normals)(thetas[:taken]))
+    surface = fn.surface(trajectory[-1])
     fit_rms = float(np.sqrt(np.mean(point_mesh_distance(targets, surface.vertices, surface.faces) ** 2)))
-    return CalibrationResult(normals, np.asarray(losses[:taken]), surface, np.asarray(trajectory),
+    return CalibrationResult(trajectory[-1], np.asarray(losses[:taken]), surface, trajectory,
                              fit_rms, seconds)

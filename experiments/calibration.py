@@ -26,7 +26,6 @@ import argparse
 import csv
 from pathlib import Path
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 from matplotlib.figure import Figure
@@ -87,12 +86,11 @@ def run(quick: bool = False, out: Path = Path("paper_figs"), steps: int | None =
         rms = lambda V: metrics.summary(distance(np.asarray(V)[c:]))["rms"]  # noqa: E731
         fit = lambda s: float(np.sqrt(np.mean(metrics.point_mesh_distance(X, s.vertices, s.faces) ** 2)))  # noqa: E731
         exact = rms(fn(n0))
-        vertices = jax.jit(fn.__call__)
         for i, degrees in enumerate(tqdm(NOISE_DEGREES, desc=f"calibrate {shape}")):
             noisy = examples.perturb_normals(net, degrees, seed)
             before = fn.surface(noisy.normals)
             result = calibrate_normals(noisy, X, steps=steps, fn=fn)
-            per_step = [rms(vertices(jnp.asarray(n))) for n in result.trajectory]
+            per_step = [rms(fn(jnp.asarray(n))) for n in result.trajectory]
             at = min(BAR_STEPS, result.steps) - 1
             rows.append(dict(
                 shape=shape, degrees=degrees, n_free=len(before.vertices) - c, targets=count,

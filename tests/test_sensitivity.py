@@ -102,7 +102,7 @@ def test_vmap_over_normal_sets_equals_a_loop(coarse, backend):
     net, fns = coarse
     fn = fns[backend]
     batch = jnp.stack([jnp.asarray(examples.perturb_normals(net, 15.0, seed).normals) for seed in range(4)])
-    together = jax.jit(jax.vmap(fn))(batch)
+    together = jax.vmap(fn)(batch)
     one_by_one = jnp.stack([fn(n) for n in batch])
     np.testing.assert_allclose(together, one_by_one, rtol=0, atol=1e-10)
     assert float(jnp.abs(together[0] - together[1]).max()) > 1e-3  # the draws differ

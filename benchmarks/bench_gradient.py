@@ -1,0 +1,124 @@
+"""The cost of a gradient with respect to the input normals against a forward re-solve, and of
+a batch of normal sets under ``jax.vmap`` against a loop.
+
+    python benchmarks/bench_gradient.py [--quick] [--repeat R] [--csv PATH]
+
+Every time is the best of ``R`` calls (default 5) after a warm-up call that compiles, so that
+other processes on a shared machine disturb it least; ratios are of times taken in the same
+process, minutes apart at most. Cases:
+
+- ``gradient``: ``jax.value_and_grad`` of ``sum(w * fn(n))`` with respect to the normals
+  against one forward re-solve ``fn(n)`` (input normals -> vertices: two solves and formula
+  (1)); and ``value_and_grad`` of the calibration loss with respect to the tangent rotations
+  (``calibrate.Fit.loss``: rotation, re-solve, point-to-triangle fit to 2000 targets) against
+  one evaluation of that loss. The target is at most 2x.
+- ``vmap``: 16 sets of 15-degree noisy normals through one ``jax.vmap`` of the map against a
+  Python loop over them; the largest difference between the two results is printed too.
+
+CG runs on a coarse sphere only: on a CPU it needs thousands of iterations at full size
+(minutes per solve), which is why the direct solver is the CPU default.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import curvejax
+from curvejax import examples
+from curvejax.calibrate import Fit
+from curvejax.pipeline import vertices_from_normals
+
+BATCH = 16
+
+
+def best_times(calls: dict, repeat: int) -> dict:
+    """The shortest of ``repeat`` wall-clock times of each zero-argument function in ``calls``,
+    after one warm-up call each (which compiles). The calls take turns, round after round, so
+    that a burst of load from other processes falls on all of them alike."""
+    for f in calls.values():
+        jax.block_until_ready(f())
+    best = dict.fromkeys(calls, np.inf)
+    for _ in range(repeat):
+        for name, f in calls.items():
+            t = time.perf_counter()
+            jax.block_until_ready(f())
+            best[name] = min(best[name], time.perf_counter() - t)
+    return best
+
+
+def _weighted_sum(model, normals, w):
+    return jnp.sum(w * vertices_from_normals(model, normals))
+
+
+def cases(quick: bool):
+    """``(name, network, solver)`` triples."""
+    coarse = ("sphere h=0.1", examples.sphere(spacing=0.1))
+    full = [("sphere h=0.05", examples.sphere(spacing=0.05))] if quick else [
+        ("sphere (Table 1)", examples.sphere()), ("torus 4x4", examples.torus())]
+    return [(*coarse, "direct"), (*coarse, "cg")] + [(*c, "direct") for c in full]
+
+
+def bench(quick: bool = False, repeat: int = 5) -> list[dict]:
+    rows = []
+    rng = np.random.default_rng(0)
+    for name, net, solver in cases(quick):
+        fn, n0 = curvejax.normals_to_vertices(net, solver=solver)
+        n = len(fn.model.V_star)
+        model = fn.model
+        noisy = jnp.asarray(examples.perturb_normals(net, 15.0, seed=0).normals)
+        targets = np.asarray(fn(n0))[rng.choice(n, 2000)] + 0.01 * rng.standard_normal((2000, 3))
+        fit = Fit.of(fn, noisy, targets)  # the calibration loss, near the surface
+        theta = jnp.zeros((len(net.points), 2))
+        w = jnp.asarray(rng.standard_normal((n, 3)))
+        # Models and data enter as arguments, as in calibrate_normals: closed over, they would
+        # be baked into the program as constants (slow to compile, not what the library does).
+        loss, grad_fit = jax.jit(Fit.loss), jax.jit(jax.value_and_grad(Fit.loss, argnums=1))
+        grad_sum = jax.jit(jax.value_and_grad(_weighted_sum, argnums=1))
+        t = best_times(dict(forward=lambda: vertices_from_normals(model, noisy), loss=lambda: loss(fit, theta),
+                            grad_fit=lambda: grad_fit(fit, theta), grad_sum=lambda: grad_sum(model, noisy, w)),
+                       repeat)
+        base = dict(case=name, solver=solver, n_vertices=n)
+        rows.append(dict(base, bench="gradient", forward_s=t["forward"], loss_s=t["loss"],
+                         grad_sum_s=t["grad_sum"], grad_fit_s=t["grad_fit"],
+                         ratio_sum=t["grad_sum"] / t["forward"], ratio_fit=t["grad_fit"] / t["loss"]))
+
+        batch = jnp.stack([jnp.asarray(examples.perturb_normals(net, 15.0, seed=s).normals)
+                           for s in range(BATCH)])
+        batched = jax.jit(jax.vmap(vertices_from_normals, in_axes=(None, 0)))
+        loop = lambda: [vertices_from_normals(model, x) for x in batch]  # noqa: E731
+        t = best_times(dict(vmap=lambda: batched(model, batch), loop=loop), repeat)
+        diff = float(jnp.abs(batched(model, batch) - jnp.stack(loop())).max())
+        rows.append(dict(base, bench="vmap", batch=BATCH, loop_s=t["loop"], vmap_s=t["vmap"],
+                         speedup=t["loop"] / t["vmap"], max_difference=diff))
+    return rows
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="a 0.05 sphere instead of Table 1's and the torus")
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--csv", default=None, help="also write the rows to this CSV file")
+    a = ap.parse_args()
+    rows = bench(a.quick, a.repeat)
+    print(f"{'case':17} {'solver':6} {'n':>6} | {'forward':>8} {'grad sum':>8} {'ratio':>5} | "
+          f"{'fit loss':>8} {'grad fit':>8} {'ratio':>5}")
+    for r in (r for r in rows if r["bench"] == "gradient"):
+        print(f"{r['case']:17} {r['solver']:6} {r['n_vertices']:6d} | {r['forward_s'] * 1e3:6.1f}ms "
+              f"{r['grad_sum_s'] * 1e3:6.1f}ms {r['ratio_sum']:5.2f} | {r['loss_s'] * 1e3:6.1f}ms "
+              f"{r['grad_fit_s'] * 1e3:6.1f}ms {r['ratio_fit']:5.2f}")
+    print(f"\n{'case':17} {'solver':6} {'n':>6} | {'loop of 16':>10} {'vmap of 16':>10} {'speedup':>7} {'max diff':>9}")
+    for r in (r for r in rows if r["bench"] == "vmap"):
+        print(f"{r['case']:17} {r['solver']:6} {r['n_vertices']:6d} | {r['loop_s'] * 1e3:8.1f}ms "
+              f"{r['vmap_s'] * 1e3:8.1f}ms {r['speedup']:7.2f} {r['max_difference']:9.1e}")
+    if a.csv:
+        keys = list(dict.fromkeys(k for r in rows for k in r))
+        with open(a.csv, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=keys)
+            w.writeheader()
+            w.writerows(rows)
