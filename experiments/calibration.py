@@ -23,7 +23,6 @@ falls at least 3x within 60 steps.
 from __future__ import annotations
 
 import argparse
-import csv
 from pathlib import Path
 
 import jax.numpy as jnp
@@ -34,6 +33,8 @@ from tqdm import tqdm
 import curvejax
 from curvejax import examples, metrics, viz
 from curvejax.calibrate import calibrate_normals
+
+from _common import write_csv
 
 NOISE_DEGREES = (5.0, 15.0, 30.0)
 #: The issue's bar: at least this improvement on the sphere at 15 degrees within BAR_STEPS.
@@ -105,18 +106,11 @@ def run(quick: bool = False, out: Path = Path("paper_figs"), steps: int | None =
             if (shape, degrees) == ("sphere", 15.0):
                 pictures = dict(before=before, after=result.surface, distance=distance, net=net)
     out.mkdir(parents=True, exist_ok=True)
-    _write_csv(out / "calibration.csv", rows)
-    _write_csv(out / "calibration_convergence.csv", curves)
+    write_csv(out / "calibration.csv", rows)
+    write_csv(out / "calibration_convergence.csv", curves)
     _plot_convergence(out / "calibration.png", rows, curves)
     _render_errors(out, **pictures)
     return rows
-
-
-def _write_csv(path, rows):
-    with open(path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
 
 
 def _plot_convergence(path, rows, curves):

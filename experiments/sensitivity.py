@@ -20,7 +20,6 @@ on a log scale. Writes to DIR (default paper_figs/):
 from __future__ import annotations
 
 import argparse
-import csv
 from pathlib import Path
 
 import jax
@@ -32,6 +31,8 @@ import curvejax
 from curvejax import examples, viz
 from curvejax.geometry import tangent_basis
 from curvejax.sensitivity import rotate
+
+from _common import write_csv
 
 SHAPES = {
     "sphere": lambda spacing=None: examples.sphere(spacing=spacing or examples.SPHERE_SPACING),
@@ -141,19 +142,12 @@ def central_difference_checks(shapes=tuple(SHAPES)) -> list[dict]:
     return rows
 
 
-def _write_csv(path, rows):
-    with open(path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
-
-
 def run(quick: bool = False, out: Path = Path("paper_figs")):
     out.mkdir(parents=True, exist_ok=True)
     maps = sensitivity_maps(quick, out)
-    _write_csv(out / "sensitivity.csv", maps)
+    write_csv(out / "sensitivity.csv", maps)
     checks = central_difference_checks(("sphere",) if quick else tuple(SHAPES))
-    _write_csv(out / "sensitivity_checks.csv", checks)
+    write_csv(out / "sensitivity_checks.csv", checks)
     return maps, checks
 
 

@@ -116,11 +116,12 @@ def test_calibration_errors(coarse):
 
 
 @pytest.mark.slow
-def test_calibration_study_quick_meets_the_bar(tmp_path):
+def test_calibration_study_quick_meets_the_bar(tmp_path, monkeypatch):
     import importlib.util
     from pathlib import Path
 
     path = Path(__file__).resolve().parents[1] / "experiments" / "calibration.py"
+    monkeypatch.syspath_prepend(str(path.parent))  # as `python experiments/calibration.py` has it
     spec = importlib.util.spec_from_file_location("calibration_study", path)
     study = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(study)
