@@ -63,7 +63,7 @@ def test_loss_gradient_matches_central_differences(coarse, backend):
     g = value_and_grad(theta)[1]
     eps = 1e-5
     fd = (value_and_grad(theta + eps * d)[0] - value_and_grad(theta - eps * d)[0]) / (2 * eps)
-    # measured: relative differences of 1e-9 (direct) and 1e-8 (cg)
+    # measured: relative differences of 1.0e-9 (direct) and 1.9e-8 (cg)
     assert float(jnp.sum(g * d)) == pytest.approx(float(fd), rel=1e-4)
 
 

@@ -52,7 +52,7 @@ def test_sensitivity_matches_central_differences(coarse, backend):
     for Jk, k in zip(J, ks):
         turned = lambda w: fn(n0.at[k].set(rotate(n0[k], w)))  # noqa: E731
         fd = np.stack([(turned(eps * e) - turned(-eps * e)) / (2 * eps) for e in np.eye(3)], -1)
-        # measured: 2e-8 (direct), 4e-6 (cg, tolerance 1e-13)
+        # measured: ~1e-8 (direct), ~1e-6 (cg, whose tolerance is 1e-13)
         assert np.linalg.norm(Jk - fd) <= 1e-4 * np.linalg.norm(Jk)
 
 
