@@ -169,8 +169,11 @@ def _triangulate(uv: np.ndarray, area: float, pi: int) -> tuple[np.ndarray, np.n
     unit = np.round(uv / scale * _SNAP) / _SNAP
     seg = np.stack([np.arange(k), (np.arange(k) + 1) % k], 1)
     # p: the polygon's inside only; q: quality; a: area bound; Y: no Steiner points on the
-    # boundary, so both patches along a curve share its vertices; Q: quiet.
-    flags = f"pq{MIN_ANGLE}a{area / scale**2:.6g}YQ"
+    # boundary, so both patches along a curve share its vertices; Q: quiet. Triangle reads the
+    # area bound as digits and '.' only: an exponent ("5e-05") would end it at "5" and silently
+    # drop the bound (fine spacings), so it is written positionally, to six significant digits.
+    bound = np.format_float_positional(area / scale**2, precision=6, unique=False, fractional=False, trim="-")
+    flags = f"pq{MIN_ANGLE}a{bound}YQ"
     tri = triangle.triangulate({"vertices": unit, "segments": seg}, flags)
     if "triangles" not in tri or len(tri["vertices"]) < k or not np.array_equal(tri["vertices"][:k], unit):
         raise NetworkError(f"Triangle could not triangulate patch {pi}; its boundary may overlap itself")
