@@ -1,8 +1,13 @@
-"""Analytic curve networks with exact normals (paper Section 4).
+"""Analytic curve networks with exact normals (paper Section 4), and analytic meshes.
 
 The curves are sampled *irregularly* (log-normal gaps around the nominal spacing), so that the
 resampling stage has real work to do, with a median sample spacing equal to ``spacing``: then
 ``surface(net)`` with no spacing of its own reproduces the example's intended mesh sizes.
+
+Networks: :func:`sphere`, :func:`ellipsoid`, :func:`torus`; their perturbations
+:func:`perturb_normals` and :func:`add_noise`. Meshes (for :func:`curvejax.surface_mesh` and
+the curvature estimators): :func:`tube` (Figure 1) and :func:`irregular_ellipsoid` (Figure 3),
+with the ellipsoid's exact :func:`ellipsoid_normals` and :func:`ellipsoid_mean_curvature`.
 """
 
 from __future__ import annotations
@@ -10,6 +15,8 @@ from __future__ import annotations
 from typing import Callable
 
 import numpy as np
+from scipy.integrate import cumulative_trapezoid
+from scipy.spatial import ConvexHull
 
 from .geometry import tangent_basis
 from .network import Curve, CurveNetwork
@@ -32,23 +39,57 @@ def sphere(radius: float = 1.0, spacing: float = SPHERE_SPACING, seed: int = 0) 
     6 nodes (the points ``+-radius e_k``) of valence 4, 12 segments (quarter circles), 8
     triangular patches: Table 1's sphere. Normals point outwards.
     """
+    return ellipsoid((radius, radius, radius), spacing, seed)
 
-    def circle(a, b):
-        def f(t):
-            p = np.cos(t)[:, None] * a + np.sin(t)[:, None] * b
-            return radius * p, p
 
-        return f
+def ellipsoid(axes=(1.5, 1.0, 0.75), spacing: float = 0.05, seed: int = 0) -> CurveNetwork:
+    """The three principal ellipses (in the coordinate planes) of the ellipsoid
+    ``sum_k (x_k / axes_k)^2 = 1``, with its outward normals (:func:`ellipsoid_normals`).
 
-    ex, ey, ez = np.eye(3)
-    node_xyz = radius * np.array([ex, -ex, ey, -ey, ez, -ez])
-    node_id = {tuple(np.round(p / radius).astype(int)): i for i, p in enumerate(node_xyz)}
-    quarter = np.pi / 2 * np.arange(5)
+    The same combinatorics as :func:`sphere` (6 nodes ``+-axes_k e_k`` of valence 4, 12
+    segments, 8 triangular patches), but a curvature that varies along every curve and between
+    the patches. Samples are placed by arc length.
+    """
+    axes = np.asarray(axes, float)
+    if axes.shape != (3,) or not (axes > 0).all():
+        raise ValueError(f"axes must be three positive semi-axes, got {axes}")
+    E = np.eye(3)
+    node_xyz = np.stack([axes[:, None] * E, -axes[:, None] * E], 1).reshape(6, 3)  # +-x, +-y, +-z
+    # Dense table of arc length s(t) for t in [0, 2 pi], the quarters falling on table entries.
+    t = np.linspace(0.0, 2 * np.pi, 4 * 2048 + 1)
     curves = []
-    for a, b in ((ex, ey), (ey, ez), (ez, ex)):
-        ends = [node_id[tuple(np.round(np.cos(t) * a + np.sin(t) * b).astype(int))] for t in quarter]
-        curves.append((circle(a, b), radius, quarter, ends))
-    return _sample_network(node_xyz, node_xyz / radius, curves, spacing, seed)
+    for i, j in ((0, 1), (1, 2), (2, 0)):
+        speed = np.hypot(axes[i] * np.sin(t), axes[j] * np.cos(t))
+        s = cumulative_trapezoid(speed, t, initial=0.0)
+
+        def ellipse(sv, i=i, j=j, s=s):
+            tv = np.interp(sv, s, t)
+            p = np.outer(axes[i] * np.cos(tv), E[i]) + np.outer(axes[j] * np.sin(tv), E[j])
+            return p, ellipsoid_normals(p, axes)
+
+        # Nodes at t = 0, pi/2, pi, 3 pi/2, 2 pi: +e_i, +e_j, -e_i, -e_j, +e_i.
+        curves.append((ellipse, 1.0, s[::2048], [2 * i, 2 * j, 2 * i + 1, 2 * j + 1, 2 * i]))
+    return _sample_network(node_xyz, ellipsoid_normals(node_xyz, axes), curves, spacing, seed)
+
+
+def ellipsoid_normals(P: np.ndarray, axes) -> np.ndarray:
+    """``(k,3)`` outward unit normals of the ellipsoid with semi-axes ``axes (3,)`` at its points
+    ``P (k,3)``: the normalised gradient ``P / axes^2`` of the implicit function."""
+    g = np.asarray(P, float) / np.asarray(axes, float) ** 2
+    return g / np.linalg.norm(g, axis=1, keepdims=True)
+
+
+def ellipsoid_mean_curvature(P: np.ndarray, axes) -> np.ndarray:
+    """``H (k,)``, the mean of the principal curvatures (positive: the ellipsoid is convex and
+    its normals point outwards) at points ``P (k,3)`` of the ellipsoid with semi-axes ``axes``:
+
+        H = (a^2 + b^2 + c^2 - |p|^2) / (2 a^2 b^2 c^2 (x^2/a^4 + y^2/b^4 + z^2/c^4)^(3/2)).
+
+    At ``(a, 0, 0)`` it is ``(a/b^2 + a/c^2) / 2``; on a sphere of radius r, ``1/r``.
+    """
+    P, axes = np.asarray(P, float), np.asarray(axes, float)
+    q = np.sum(P**2 / axes**4, axis=1)
+    return (np.sum(axes**2) - np.sum(P**2, axis=1)) / (2 * np.prod(axes) ** 2 * q**1.5)
 
 
 def torus(
@@ -99,6 +140,95 @@ def perturb_normals(net: CurveNetwork, degrees: float, seed: int = 0) -> CurveNe
     t = np.cos(phi) * e1 + np.sin(phi) * e2
     a = np.deg2rad(degrees)
     return net.with_normals(np.cos(a) * n + np.sin(a) * t)
+
+
+def add_noise(net: CurveNetwork, fraction: float = 0.05, correlation: float = 0.1,
+              seed: int = 0) -> CurveNetwork:
+    """``net`` with noise of ``fraction`` on its positions and on its normals (Figure 7's "5%").
+
+    Positions move by a random vector field whose RMS length over the points is exactly
+    ``fraction`` times the bounding-box diagonal ``d``. Normals get a random *tangent* vector
+    field whose RMS length is exactly ``fraction`` (of the normals' unit length) and are
+    normalised again: each turns by ``atan`` of its vector's length, RMS about ``fraction``
+    radians (2.9 degrees for 5%).
+
+    Both fields are smooth Gaussian random fields of 3D space with the covariance
+    ``exp(-|x - y|^2 / (2 l^2))``, ``l = correlation * d`` (random Fourier features), so a node
+    shared by several curves moves once and the curves stay curves: with ``correlation=0`` the
+    noise is independent from point to point, which at 5% turns densely sampled curves into
+    zigzags whose tangents at the nodes (and so the cycles) are lost.
+    """
+    rng = np.random.default_rng(seed)
+    P, n = net.points, net.normals
+    d = net.bounding_box_diagonal()
+    shift = _random_field(P, correlation * d, rng)
+    turn = _random_field(P, correlation * d, rng)
+    turn -= np.sum(turn * n, axis=1, keepdims=True) * n
+    rms = lambda X: np.sqrt(np.mean(np.sum(X**2, axis=1)))  # noqa: E731
+    noisy_n = n + fraction / rms(turn) * turn
+    return CurveNetwork(P + fraction * d / rms(shift) * shift,
+                        noisy_n / np.linalg.norm(noisy_n, axis=1, keepdims=True), net.curves, net.source)
+
+
+def _random_field(P: np.ndarray, length: float, rng, features: int = 1024) -> np.ndarray:
+    """``(k,3)``: a sample at ``P (k,3)`` of a zero-mean vector Gaussian field of unit variance
+    per component and squared-exponential covariance of length ``length`` (random Fourier
+    features, Rahimi and Recht 2007); independent per point when ``length`` is 0."""
+    if length == 0:
+        return rng.standard_normal(P.shape)
+    omega = rng.standard_normal((features, 3)) / length
+    phase = rng.uniform(0.0, 2 * np.pi, features)
+    return np.sqrt(2.0 / features) * np.cos(P @ omega.T + phase) @ rng.standard_normal((features, 3))
+
+
+# -- analytic meshes ---------------------------------------------------------------------------
+
+
+def tube(radius: float = 1.0, height: float = 2.0, segments: int = 64):
+    """A triangulated open cylinder about the z axis: ``(V (n,3), F (m,3), bottom, top)``.
+
+    ``segments`` vertices on each of ``K + 1`` rings (``K`` even, chosen so that the triangles
+    are nearly equilateral), every other ring turned by half a step; ``bottom``/``top`` are
+    the vertex indices of the circles at ``z = -height/2`` and ``+height/2``, and the ring
+    ``K/2`` lies at mid-height ``z = 0``. Faces are counter-clockwise seen from outside.
+    """
+    step = 2 * np.pi / segments
+    K = max(2, 2 * int(round(height / (radius * step * np.sqrt(3) / 2) / 2)))
+    k = np.arange(K + 1)[:, None]
+    theta = step * np.arange(segments)[None, :] + (k % 2) * step / 2
+    z = np.broadcast_to(-height / 2 + height * k / K, theta.shape)
+    V = np.stack([radius * np.cos(theta), radius * np.sin(theta), z], -1).reshape(-1, 3)
+    j = np.arange(segments)[None, :]
+    k = k[:-1]
+    a, b = k * segments + j, k * segments + (j + 1) % segments  # ring k
+    c, d = a + segments, b + segments  # ring k + 1, which is turned half a step against ring k
+    even = (k % 2 == 0)[..., None]
+    # Between an even ring and the odd one above it, vertex c sits over the edge ab; the other
+    # way round, b sits under the edge cd.
+    F = np.concatenate([np.where(even, np.stack([a, b, c], -1), np.stack([a, b, d], -1)),
+                        np.where(even, np.stack([b, d, c], -1), np.stack([a, d, c], -1))], 1)
+    return V, F.reshape(-1, 3), np.arange(segments), K * segments + np.arange(segments)
+
+
+def irregular_ellipsoid(axes=(1.0, 0.75, 0.5), n: int = 3000, crowding: float = 0.6, seed: int = 0):
+    """An irregular triangle mesh of the ellipsoid with semi-axes ``axes``: ``(V (n,3), F (m,3))``.
+
+    Vertices are random (not jittered from a grid) and non-uniform, denser towards ``+x``: unit
+    Gaussian directions shifted by ``crowding * e_x``, normalised, then scaled by ``axes``, so
+    every vertex lies exactly on the ellipsoid. Faces are their convex hull (the Delaunay
+    triangulation on the sphere), counter-clockwise seen from outside: triangle sizes vary by
+    orders of magnitude and many are slivers, the low-quality mesh of the paper's Figure 3.
+    """
+    rng = np.random.default_rng(seed)
+    u = rng.standard_normal((n, 3))
+    u = u / np.linalg.norm(u, axis=1, keepdims=True) + [crowding, 0.0, 0.0]
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    F = ConvexHull(u).simplices.astype(np.int64)
+    V = u * np.asarray(axes, float)
+    normal = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    inward = np.einsum("ij,ij->i", normal, V[F].mean(1)) < 0  # the origin is inside
+    F[inward] = F[inward][:, ::-1]
+    return V, F
 
 
 def _sample_network(node_xyz, node_n, curves, spacing, seed) -> CurveNetwork:
