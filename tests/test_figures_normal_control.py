@@ -107,7 +107,7 @@ def test_fig6_finest_meshes_have_four_times_the_vertices():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["sphere", "torus", "ellipsoid"])
-def test_fig6_hausdorff_decreases_on_the_torus_and_the_ellipsoid(name):
+def test_fig6_hausdorff_decreases_over_three_halvings(name):
     make, h0, distance = experiment("fig6").NETWORKS[name]
     rows = experiment("fig6").convergence(make(), h0 / 2.0 ** np.arange(4), distance, name)
     d = np.array([r["hausdorff_to_next"] for r in rows[:-1]])
