@@ -22,6 +22,16 @@ and the energy (2) reads ``sum_v A_v |Delta v + h(v) n*(v)|^2`` with the scalar 
 With exact normals on an exact sphere the residual ``Delta v + h n*`` then vanishes up to the
 discretisation error, so the sphere is (to that error) a minimiser; ``tests/test_curvature.py``
 checks it.
+
+**Open boundaries (our extension).** At a vertex on the boundary of an open surface the one-ring
+is not closed, and both ``-Delta v`` and ``hvec`` gain the same large in-plane (conormal) part:
+with the true face normals they are still equal, row by row. The scalar ``h n*`` drops that
+part, so energy (2) would ask the boundary rows for a Laplacian the mesh can only meet by
+collapsing its first rings onto the boundary (measured on Figure 1's tube: the ring next to the
+rim moved to within 0.002 of it) and would ignore the boundary's normals. There the target is
+therefore the full vector ``hvec``, which carries the prescribed normals through its face
+averages: the tube's rim then tilts by the prescribed angle, and the lilium's distance to its
+reference surface falls from RMS 0.064 to 0.040.
 """
 
 from __future__ import annotations
@@ -56,6 +66,13 @@ def mean_curvature_vectors(V: jax.Array, N: jax.Array, F: jax.Array, A: jax.Arra
     contrib = jnp.cross(m[:, None, :], opposite)
     h1 = jax.ops.segment_sum(contrib.reshape(-1, 3), F.ravel(), num_segments=n) / A[:, None]
     return 0.5 * h1
+
+
+def curvature_targets(hvec: jax.Array, N: jax.Array, curvature: str, rim: jax.Array) -> jax.Array:
+    """``H (n,3)``, the mean curvature vectors energy (2) aims for: ``h n*`` with the scalar
+    ``h`` of ``curvature``, and ``hvec`` itself on the open-boundary vertices ``rim (n,)``."""
+    H = scalar_curvature(hvec, N, curvature)[:, None] * N
+    return jnp.where(rim[:, None], hvec, H)
 
 
 def scalar_curvature(hvec: jax.Array, N: jax.Array, curvature: str) -> jax.Array:

@@ -17,7 +17,7 @@ import scipy.sparse as sp
 from jax.experimental import sparse as jsparse
 
 from .baselines import BASELINES, HOST_BASELINES, baseline_matrices, laplacian_and_areas, method4
-from .curvature import CURVATURES, mean_curvature_vectors, normalize, scalar_curvature
+from .curvature import CURVATURES, curvature_targets, mean_curvature_vectors, normalize
 from .cycles import Cycles, find_cycles
 from .errors import OptionError, SolveError
 from .network import CurveNetwork
@@ -70,13 +70,15 @@ class Model:
 
     ``S (c,P)`` resamples input normals onto the ``c`` curve vertices at positions
     ``X_c (c,3)``; ``V_star (n,3)`` the propagated positions; ``A_star (n,)`` their Voronoi
-    areas; ``normals``/``normal_B`` the propagation system of ``N*``; ``energy`` the final solve.
+    areas; ``rim (n,)`` marks the vertices on the mesh's open boundary; ``normals``/``normal_B``
+    the propagation system of ``N*``; ``energy`` the final solve.
     """
 
     S: jsparse.BCOO
     X_c: jax.Array
     V_star: jax.Array
     A_star: jax.Array
+    rim: jax.Array
     F: jax.Array
     normals: SPDSystem
     normal_B: jsparse.BCOO
@@ -94,24 +96,24 @@ def propagated_normals(model: Model, normals_in: jax.Array) -> jax.Array:
 
 @jax.jit
 def curvature_target(model: Model, N_star: jax.Array) -> jax.Array:
-    """``h (n,)``, the scalar mean curvature of formula (1) on ``V*`` with normals ``N*``."""
+    """``H (n,3)``: the mean curvature vectors of formula (1) on ``V*`` with normals ``N*`` that
+    energy (2) aims for (``curvature.curvature_targets``)."""
     n = model.V_star.shape[0]
     hvec = mean_curvature_vectors(model.V_star, N_star, model.F, model.A_star, n)
-    return scalar_curvature(hvec, N_star, model.curvature)
+    return curvature_targets(hvec, N_star, model.curvature, model.rim)
 
 
 @jax.jit
-def optimal_vertices(model: Model, N_star: jax.Array, h: jax.Array) -> jax.Array:
-    """``V (n,3)`` minimising energy (2) under the constraints (3) for ``N*`` and ``h`` (or
-    solving the baseline ``model.method``, see ``baselines.py``)."""
-    return solve_positions(model.energy, model.X_c, h[:, None] * N_star)
+def optimal_vertices(model: Model, H: jax.Array) -> jax.Array:
+    """``V (n,3)`` minimising energy (2) under the constraints (3) for the target ``H (n,3)``
+    (or solving the baseline ``model.method``, see ``baselines.py``)."""
+    return solve_positions(model.energy, model.X_c, H)
 
 
 @jax.jit
 def vertices_from_normals(model: Model, normals_in: jax.Array) -> jax.Array:
     """The whole continuous pipeline: input normals ``(P,3)`` -> output vertices ``(n,3)``."""
-    N_star = propagated_normals(model, normals_in)
-    return optimal_vertices(model, N_star, curvature_target(model, N_star))
+    return optimal_vertices(model, curvature_target(model, propagated_normals(model, normals_in)))
 
 
 @dataclass(frozen=True)
@@ -204,9 +206,18 @@ def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
         w = soft_weights(problem.X_c, problem.constraint_edges, k, soft_weight, float(jnp.sum(A_star)))
     es = energy_system(Q, G, problem.X_c, k, w, make if same is None else (lambda A: same))
     clock("factorize")
-    model = Model(from_scipy(problem.S), X_c, V_star, A_star, F, sys2, from_scipy(Q2_fc), es,
+    model = Model(from_scipy(problem.S), X_c, V_star, A_star, jnp.asarray(open_boundary(problem.F, n)), F, sys2, from_scipy(Q2_fc), es,
                   curvature, method)
     return model, keep, timings
+
+
+def open_boundary(F: np.ndarray, n: int) -> np.ndarray:
+    """``(n,)`` bool: the vertices on an edge that only one face of ``F (m,3)`` uses."""
+    E = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), 1)
+    edges, count = np.unique(E, axis=0, return_counts=True)
+    rim = np.zeros(n, dtype=bool)
+    rim[edges[count == 1].ravel()] = True
+    return rim
 
 
 def _check_option(name, value, allowed):
@@ -345,21 +356,21 @@ def _evaluate(model: Model, normals_in, timings: dict, problem: Problem | None =
     the host-side baselines (method4) also need the ``problem``."""
     clock = _Clock(timings)
     N_star = clock("normals", propagated_normals(model, jnp.asarray(normals_in)))
-    h = clock("curvature", curvature_target(model, N_star))
+    H = clock("curvature", curvature_target(model, N_star))
     if model.method in HOST_BASELINES:
         c = len(problem.X_c)
         L, M = laplacian_and_areas(problem.corners, problem.F, problem.n)
-        b1 = -np.asarray(h[:c, None] * N_star[:c])
-        V = clock("solve", method4(L, M, problem.F, problem.X_c, b1))
+        V = clock("solve", method4(L, M, problem.F, problem.X_c, -np.asarray(H[:c])))
     else:
-        V = clock("solve", optimal_vertices(model, N_star, h))
-        _check_final(model, N_star, h, V)
+        V = clock("solve", optimal_vertices(model, H))
+        _check_final(model, H, V)
+    h = jnp.sum(H * N_star, -1)
     return np.asarray(V), np.asarray(N_star), np.asarray(model.V_star), np.asarray(h), timings
 
 
-def _check_final(model: Model, N_star, h, V):
+def _check_final(model: Model, H, V):
     es = model.energy
-    b = es.rhs0 - es.B @ model.X_c[: es.k] - es.G @ (h[:, None] * N_star)
+    b = es.rhs0 - es.B @ model.X_c[: es.k] - es.G @ H
     check_converged(es.system, V[es.k:], b, "final")
     if not np.isfinite(np.asarray(V)).all():
         raise SolveError("the surface has non-finite vertices; the mesh may have degenerate triangles")

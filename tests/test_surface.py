@@ -181,3 +181,26 @@ def test_surface_mesh_on_a_given_sphere_mesh():
     assert err["rms"] < 1e-3 and err["rms"] < bih["rms"] / 10
     with pytest.raises(curvejax.errors.OptionError, match="one row per entry of b"):
         curvejax.surface_mesh(V0, F, b, V[b][:-1], V[b])
+
+
+@pytest.mark.parametrize("degrees", [-30.0, 0.0, 30.0])
+def test_open_boundary_rows_follow_the_prescribed_normals(degrees):
+    # Figure 1's tube: two circles with normals turned by `degrees` (outwards when > 0). With
+    # the full mean curvature vector as the target on the open boundary, the surface leaves
+    # the rim at the prescribed angle (measured -30.0, -0.1, +29.9 degrees; with the scalar
+    # target there it left at 0 whatever the normals).
+    V, F, bottom, top = examples.tube(1.0, 2.0, 64)
+    b = np.concatenate([bottom, top])
+    radial = V[b] * [1.0, 1.0, 0.0]
+    radial /= np.linalg.norm(radial, axis=1, keepdims=True)
+    a = np.deg2rad(degrees)
+    normals = np.cos(a) * radial + np.sin(a) * np.sign(V[b, 2:3]) * [0.0, 0.0, 1.0]
+    s = curvejax.surface_mesh(V, F, b, V[b], normals)
+    ring = np.arange(len(V)) // 64
+    top_ring = ring.max()
+    dr = np.hypot(*s.vertices[ring == top_ring - 1, :2].T).mean() - 1.0
+    dz = s.vertices[ring == top_ring - 1, 2].mean() - 1.0
+    assert np.degrees(np.arctan2(dr, -dz)) == pytest.approx(degrees, abs=1.0)
+    # The rings crowd towards the rim (a tangential effect: first ring 0.009 below it instead
+    # of 0.083), but no longer collapse onto it (0.002 with the scalar target).
+    assert -dz > 0.005
