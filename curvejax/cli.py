@@ -13,11 +13,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import secrets
 import sys
 import warnings
 from pathlib import Path
 
-from .errors import CurvejaxError, OptionError
+from .errors import CurvejaxError, FormatError, OptionError
 
 EXAMPLES = ("sphere", "torus")
 
@@ -64,7 +65,7 @@ def _tessellate(args):
     _check_outputs((args.output, MESH_FORMATS))
     disc = discretize(_load(args), args.spacing)
     V, F = disc.tessellation.flat_patches()
-    write_mesh(args.output, V, F)
+    _write_all([(args.output, lambda path: write_mesh(path, V, F))])
     t = disc.tessellation
     print(f"{args.output}: {len(disc.cycles.loops)} patches, {t.n_constrained} curve vertices, "
           f"{len(t.V0) - t.n_constrained} free, {len(t.F)} faces"
@@ -81,17 +82,44 @@ def _surface(args):
     s = surface(net, spacing=args.spacing, method=args.method, solver=args.solver,
                 soft_weight=args.soft_weight, laplacian=args.laplacian, curvature=args.curvature,
                 energy=args.energy)
+    outputs = [(args.output, lambda path: write_mesh(path, s.vertices, s.faces))]
+    if args.stats:
+        stats = {"input": args.input or f"example:{args.example}", "output": args.output, **s.stats()}
+        outputs.append((args.stats, lambda path: write_text(path, json.dumps(stats, indent=2) + "\n")))
     if args.render:
         from .viz import render
 
-        render(args.render, s.vertices, s.faces,
-               curves=[net.points[c.indices] for c in net.curves], title=args.method)
-    if args.stats:
-        stats = {"input": args.input or f"example:{args.example}", "output": args.output, **s.stats()}
-        write_text(args.stats, json.dumps(stats, indent=2) + "\n")
-    write_mesh(args.output, s.vertices, s.faces)
+        outputs.append((args.render, lambda path: render(
+            path, s.vertices, s.faces, curves=[net.points[c.indices] for c in net.curves],
+            title=args.method)))
+    _write_all(outputs)
     print(f"{args.output}: {len(s.vertices)} vertices ({len(s.constrained)} on the curves), "
           f"{len(s.faces)} faces, {sum(s.timings.values()):.2f} s")
+
+
+def _write_all(outputs):
+    """Run each ``(path, write)``, ``write`` writing to a temporary file beside ``path`` (same
+    extension), and move them all onto their paths only once every one succeeded: a command that
+    fails leaves no output behind, and the files it would have replaced untouched."""
+    done = []
+    try:
+        for path, write in outputs:
+            target = Path(path)
+            tmp = target.with_name(f".{target.stem}.{secrets.token_hex(6)}.tmp{target.suffix}")
+            done.append((tmp, target))
+            try:
+                write(tmp)
+            except (CurvejaxError, OSError) as e:
+                why = e.message if isinstance(e, CurvejaxError) else f"cannot write the file ({e})"
+                raise FormatError(why, str(path)) from e
+        for tmp, target in done:
+            try:
+                tmp.replace(target)
+            except OSError as e:
+                raise FormatError(f"cannot write the file ({e.strerror})", str(target)) from e
+    finally:
+        for tmp, _ in done:
+            tmp.unlink(missing_ok=True)
 
 
 #: The source checkout's folders of scripts behind ``reproduce`` and ``bench``.

@@ -9,6 +9,11 @@ interior segment is used twice, once each way.
 
 A boundary segment has surface on one side only. Its outer half-edges close up into cycles made
 of boundary half-edges alone that run clockwise around the normals; those cycles are dropped.
+
+The cycles do not depend on the order of the curves or on their directions: each starts at its
+half-edge that leaves the node of smallest input point index (ties broken by the input point
+that follows along the half-edge), and they are listed in that order. So the loops that the
+tessellation triangulates, and hence the mesh, are the same for a reordered or reversed input.
 """
 
 from __future__ import annotations
@@ -17,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import NetworkError
+from .errors import NetworkError, OptionError
 from .geometry import tangent_basis
 from .resample import Resampling
 
@@ -59,7 +64,8 @@ def find_cycles(rs: Resampling) -> Cycles:
         h = int(np.flatnonzero(flat)[0])
         raise NetworkError(
             f"curve {segs[h // 2].curve} leaves node {rs.node_points[origin[h]]} along the "
-            "node's normal, so it has no direction in the tangent plane; check the normal there"
+            "node's normal, so it has no direction in the tangent plane; check the normal there",
+            curve=segs[h // 2].curve, point=rs.node_points[origin[h]]
         )
     angle = np.arctan2(y, x)
     order = np.lexsort((angle, origin))  # grouped by node, counter-clockwise within
@@ -75,7 +81,8 @@ def find_cycles(rs: Resampling) -> Cycles:
     twin = np.arange(n_he) ^ 1
     nxt = prev_ccw[twin]
 
-    halfedges = _orbits(nxt)
+    halfedges = _orbits(nxt, _canonical_order(segs))
+    _check_spacing(rs, segs, halfedges)
     halfedges = _drop_outer_boundary(rs, segs, halfedges)
     _check_usage(rs, segs, halfedges)
     loops = tuple(_loop_vertices(segs, c) for c in halfedges)
@@ -94,15 +101,25 @@ def _check_unambiguous(rs, segs, order, angle, node_of, first, degree, rank):
         raise NetworkError(
             f"at node {rs.node_points[node_of[i]]}, curves {a.curve} and {b.curve} leave in the same "
             f"direction ({np.degrees(gap[i]):.2g} degrees apart), so their order around the node is "
-            "ambiguous; make the curves cross at an angle, or check the node's normal"
+            "ambiguous; make the curves cross at an angle, or check the node's normal",
+            point=rs.node_points[node_of[i]]
         )
 
 
-def _orbits(nxt: np.ndarray) -> list[np.ndarray]:
-    """The cycles of the permutation ``nxt``, each starting at its smallest element."""
+def _canonical_order(segs) -> np.ndarray:
+    """The half-edges sorted by the input point of the node they leave, then by the input point
+    that follows it along them: an order that the curves' order and directions do not change."""
+    start = np.array([[s.samples[0], s.samples[-1]] for s in segs]).ravel()
+    second = np.array([[s.samples[1], s.samples[-2]] for s in segs]).ravel()
+    return np.lexsort((second, start))
+
+
+def _orbits(nxt: np.ndarray, order: np.ndarray) -> list[np.ndarray]:
+    """The cycles of the permutation ``nxt``, each starting at its element that comes first in
+    ``order`` (a permutation of its elements), listed in that order."""
     seen = np.zeros(len(nxt), dtype=bool)
     out = []
-    for h0 in range(len(nxt)):
+    for h0 in order.tolist():
         if seen[h0]:
             continue
         cyc = [h0]
@@ -114,6 +131,28 @@ def _orbits(nxt: np.ndarray) -> list[np.ndarray]:
             h = nxt[h]
         out.append(np.array(cyc))
     return out
+
+
+def describe_cycle(rs: Resampling, cycle: np.ndarray) -> str:
+    """The cycle of half-edges ``cycle`` in the input's terms: its nodes (input point indices) in
+    order and the curves it runs along."""
+    nodes = [int(rs.node_points[_directed(rs.segments, h)[0]]) for h in cycle]
+    curves = list(dict.fromkeys(rs.segments[h // 2].curve for h in cycle))
+    return (f"the cycle through node{'s' * (len(nodes) > 1)} {', '.join(map(str, nodes))} along "
+            f"curve{'s' * (len(curves) > 1)} {', '.join(map(str, curves))}")
+
+
+def _check_spacing(rs, segs, cycles):
+    """A cycle needs three vertices to bound a patch; a spacing longer than its curves leaves it
+    fewer."""
+    for c in cycles:
+        k = sum(len(segs[h // 2].vertices) - 1 for h in c)
+        if k < 3:
+            length = sum(segs[h // 2].length for h in c)
+            raise OptionError(
+                f"spacing {rs.spacing:.4g} leaves {describe_cycle(rs, c)} with {k} vertex(es), and "
+                f"a patch needs at least three; use a spacing of {length / 4:.3g} or less"
+            )
 
 
 def _loop_vertices(segs, cycle) -> np.ndarray:
@@ -148,7 +187,8 @@ def _check_usage(rs, segs, cycles):
             raise NetworkError(
                 f"a segment of curve {bad.curve} (between nodes {rs.node_points[bad.start]} and "
                 f"{rs.node_points[bad.end]}) has the same patch on both sides, so that patch is not "
-                "a disc; the curve dangles into a patch or bridges two parts: connect or remove it"
+                "a disc; the curve dangles into a patch or bridges two parts: connect or remove it",
+                curve=bad.curve
             )
         uses[s] += 1
     for s, seg in enumerate(segs):
@@ -158,5 +198,6 @@ def _check_usage(rs, segs, cycles):
             raise NetworkError(
                 f"{kind} segment of curve {seg.curve} (between nodes {rs.node_points[seg.start]} and "
                 f"{rs.node_points[seg.end]}) borders {uses[s]} patch(es) instead of {want}; tag every "
-                "curve on the surface's boundary as boundary (flag 1) and no other"
+                "curve on the surface's boundary as boundary (flag 1) and no other",
+                curve=seg.curve
             )

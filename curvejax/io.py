@@ -23,8 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import FormatError, NetworkError, OptionError
-from .network import Curve, CurveNetwork
+from .errors import FormatError, OptionError
+from .network import Curve, CurveNetwork, SourceLines
 
 #: mesh file extensions that :func:`write_mesh` and :func:`read_mesh` understand.
 MESH_FORMATS = (".obj", ".off", ".ply")
@@ -38,9 +38,9 @@ _COUNT = re.compile(r"\+?[0-9]+")
 def read_net(path) -> CurveNetwork:
     """Read a ``.net`` curve network: points ``(P,3)``, normals ``(P,3)`` and its curves.
 
-    The network gets ``source=str(path)``, so that its own validation errors
-    (:class:`~curvejax.errors.NetworkError`: non-finite values, indices out of range, dangling
-    curves...) name the file too.
+    The network gets ``source=str(path)`` and the line numbers of its point rows and curves, so
+    that its validation errors (:class:`~curvejax.errors.NetworkError`: non-finite values,
+    indices out of range, dangling curves...) and those of later stages name the file and line.
     """
     name = str(path)
     rows = _read_rows(path, "a .net curve network")
@@ -76,7 +76,7 @@ def read_net(path) -> CurveNetwork:
     (n_curves,) = _counts(rows[at], 1, expected.format("curves"), name)
     curves_line = rows[at][0]
 
-    curves = []
+    curves, curve_lines = [], []
     for c in range(n_curves):
         at += 2
         if at >= len(rows):
@@ -91,19 +91,16 @@ def read_net(path) -> CurveNetwork:
                 name, flag_line)
         idx = _numbers([index_row], np.int64, "a point index (a non-negative integer)", name)[0]
         curves.append(Curve(idx, boundary=flag == ["1"]))
+        curve_lines.append(index_row[0])
     if at + 1 < len(rows):
         ln = rows[at + 1][0]
         raise FormatError(
             f"unexpected data from line {ln} on, after the last of the {n_curves} curves announced "
             f"on line {curves_line}; remove it or fix the curve count", name, ln)
 
-    try:
-        return CurveNetwork(xyzn[:, :3], xyzn[:, 3:], tuple(curves), source=name)
-    except NetworkError as e:
-        if str(e).startswith(name):
-            raise
-        # a few checks (no points, bad shapes) come before the network knows its source
-        raise NetworkError(f"{name}: {e}") from None
+    lines = SourceLines(np.array([ln for ln, _ in block], dtype=np.int64),
+                        np.array(curve_lines, dtype=np.int64))
+    return CurveNetwork(xyzn[:, :3], xyzn[:, 3:], tuple(curves), source=name, lines=lines)
 
 
 def read_mesh(path) -> tuple[np.ndarray, np.ndarray]:

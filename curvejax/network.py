@@ -49,6 +49,15 @@ class Curve:
         return Curve(self.indices[::-1], self.boundary)
 
 
+@dataclass(frozen=True)
+class SourceLines:
+    """Where a network stands in the file it was read from: the 1-based line of each point's row,
+    ``points (P,)``, and of each curve's index list, ``curves (C,)``."""
+
+    points: np.ndarray
+    curves: np.ndarray
+
+
 @dataclass(frozen=True, eq=False)
 class CurveNetwork:
     """Points ``(P,3)``, unit normals ``(P,3)`` and curves, validated on construction.
@@ -57,21 +66,28 @@ class CurveNetwork:
     everything else that would make the network impossible to surface raises
     :class:`~curvejax.errors.NetworkError` naming the curve and point.
 
-    ``source`` names where the network came from (a file path), for error messages.
+    ``source`` names where the network came from (a file path) and ``lines`` where its points and
+    curves are in that file, for error messages (see :meth:`locate`).
     """
 
     points: np.ndarray
     normals: np.ndarray
     curves: tuple[Curve, ...]
     source: str | None = field(default=None)
+    lines: SourceLines | None = field(default=None, repr=False)
 
     def __post_init__(self):
+        try:
+            self._validate()
+        except NetworkError as e:
+            raise self.locate(e) from None
+
+    def _validate(self):
         P = _as_array(self.points, "points")
         N = _as_array(self.normals, "normals")
         if N.shape != P.shape:
             raise NetworkError(
-                f"{self._where()}normals have shape {N.shape} but points have {P.shape}; "
-                "give one normal per point"
+                f"normals have shape {N.shape} but points have {P.shape}; give one normal per point"
             )
         curves = tuple(c if isinstance(c, Curve) else Curve(c) for c in self.curves)
         object.__setattr__(self, "curves", curves)
@@ -114,7 +130,24 @@ class CurveNetwork:
 
     def with_normals(self, normals) -> "CurveNetwork":
         """A copy of this network with other normals ``(P,3)``."""
-        return CurveNetwork(self.points, normals, self.curves, self.source)
+        return CurveNetwork(self.points, normals, self.curves, self.source, self.lines)
+
+    def locate(self, error: NetworkError) -> NetworkError:
+        """``error`` with this network's source file and the line of the point or curve it is
+        about (its ``point`` first, else its ``curve``), unless it has a file already.
+
+        Every stage raises :class:`NetworkError` naming input points and curves only; the
+        pipeline passes them through here so that the message names the file and line too.
+        """
+        if error.path is not None or self.source is None:
+            return error
+        line = None
+        if self.lines is not None:
+            if error.point is not None and 0 <= error.point < len(self.lines.points):
+                line = int(self.lines.points[error.point])
+            elif error.curve is not None and 0 <= error.curve < len(self.lines.curves):
+                line = int(self.lines.curves[error.curve])
+        return NetworkError(error.message, self.source, line, curve=error.curve, point=error.point)
 
     def median_spacing(self) -> float:
         """Median distance between consecutive samples over all curves: the default spacing."""
@@ -128,15 +161,12 @@ class CurveNetwork:
 
     # -- validation -------------------------------------------------------------------------
 
-    def _where(self) -> str:
-        return f"{self.source}: " if self.source else ""
-
     def _check_finite(self, X, what):
         bad = np.flatnonzero(~np.isfinite(X).all(axis=1))
         if bad.size:
             raise NetworkError(
-                f"{self._where()}point {bad[0]} has a {what} that is not finite ({X[bad[0]]}); "
-                f"{bad.size} point(s) in all. Remove or repair them."
+                f"point {bad[0]} has a {what} that is not finite ({X[bad[0]]}); "
+                f"{bad.size} point(s) in all. Remove or repair them.", point=bad[0]
             )
 
     def _normalised(self, N):
@@ -144,16 +174,17 @@ class CurveNetwork:
         zero = np.flatnonzero(length < 1e-12)
         if zero.size:
             raise NetworkError(
-                f"{self._where()}point {zero[0]} has a zero normal; {zero.size} point(s) in all. "
-                "Every point needs the unit surface normal there."
+                f"point {zero[0]} has a zero normal; {zero.size} point(s) in all. "
+                "Every point needs the unit surface normal there.", point=zero[0]
             )
         off = np.abs(length - 1.0)
         if off.max() > NORMAL_LENGTH_WARN:
             k = int(off.argmax())
+            where = f"{self.source}: " if self.source else ""
             warnings.warn(
-                f"{self._where()}normals are not unit (point {k} has length {length[k]:.6g}); "
+                f"{where}normals are not unit (point {k} has length {length[k]:.6g}); "
                 "normalising them",
-                stacklevel=4,
+                stacklevel=5,
             )
         # Rows already unit to rounding stay bit-identical, so that files round-trip exactly.
         scale = np.where(off > 4 * np.finfo(float).eps, length, 1.0)
@@ -162,31 +193,33 @@ class CurveNetwork:
     def _check_curves(self):
         n = len(self.points)
         if not self.curves:
-            raise NetworkError(f"{self._where()}the network has no curves")
+            raise NetworkError("the network has no curves; give at least one")
         scale = max(self.bounding_box_diagonal(), 1e-300)
         for ci, c in enumerate(self.curves):
             idx = c.indices
             if len(idx) < 2:
                 raise NetworkError(
-                    f"{self._where()}curve {ci} has {len(idx)} point(s); a curve needs at least two"
+                    f"curve {ci} has {len(idx)} point(s); a curve needs at least two. Add points "
+                    "or remove it", curve=ci
                 )
             out = np.flatnonzero((idx < 0) | (idx >= n))
             if out.size:
                 raise NetworkError(
-                    f"{self._where()}curve {ci}, position {out[0]}: point index {idx[out[0]]} is out "
-                    f"of range (the network has {n} points, indices 0..{n - 1})"
+                    f"curve {ci}, position {out[0]}: point index {idx[out[0]]} is out of range "
+                    f"(the network has {n} points, indices 0..{n - 1}); fix the index", curve=ci
                 )
             if c.closed and len(np.unique(idx)) < 3:
                 raise NetworkError(
-                    f"{self._where()}curve {ci} is closed but has fewer than three distinct points"
+                    f"curve {ci} is closed but has fewer than three distinct points; add points or "
+                    "remove it", curve=ci
                 )
             step = np.linalg.norm(np.diff(self.points[idx], axis=0), axis=1)
             dup = np.flatnonzero(step <= 1e-12 * scale)
             if dup.size:
                 k = int(dup[0])
                 raise NetworkError(
-                    f"{self._where()}curve {ci}, positions {k} and {k + 1} (points {idx[k]} and "
-                    f"{idx[k + 1]}) are the same point twice in a row; remove the duplicate"
+                    f"curve {ci}, positions {k} and {k + 1} (points {idx[k]} and {idx[k + 1]}) are "
+                    "the same point twice in a row; remove the duplicate", curve=ci
                 )
 
     def _check_nodes(self):
@@ -198,10 +231,10 @@ class CurveNetwork:
             for end in (c.indices[0], c.indices[-1]):
                 if not is_node[end]:
                     raise NetworkError(
-                        f"{self._where()}curve {ci} is open and its end point {end} meets no other "
-                        "curve (a dangling curve): every open curve must end on another curve. "
-                        "Close it (repeat its first index at the end), join it to the network, or "
-                        "remove it"
+                        f"curve {ci} is open and its end point {end} meets no other curve (a "
+                        "dangling curve): every open curve must end on another curve. Close it "
+                        "(repeat its first index at the end), join it to the network, or remove it",
+                        curve=ci
                     )
 
     def _check_normal_flips(self):
@@ -212,9 +245,10 @@ class CurveNetwork:
             if bad.size:
                 k = int(bad[0])
                 raise NetworkError(
-                    f"{self._where()}curve {ci}: the normals flip between positions {k} and {k + 1} "
-                    f"(points {c.indices[k]} and {c.indices[k + 1]}, n.n' = {dots[k]:.3f}); normals "
-                    "must all point to the same side of the surface. Flip the wrong ones"
+                    f"curve {ci}: the normals flip between positions {k} and {k + 1} (points "
+                    f"{c.indices[k]} and {c.indices[k + 1]}, n.n' = {dots[k]:.3f}); normals must all "
+                    "point to the same side of the surface. Flip the wrong ones",
+                    curve=ci, point=c.indices[k + 1]
                 )
 
 

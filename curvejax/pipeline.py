@@ -14,11 +14,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
 from jax.experimental import sparse as jsparse
 
 from .curvature import CURVATURES, mean_curvature_vectors, normalize, scalar_curvature
 from .cycles import Cycles, find_cycles
-from .errors import OptionError, SolveError
+from .errors import NetworkError, OptionError, SolveError
 from .network import CurveNetwork
 from .operators import LaplacianPattern, cotangent_laplacian, from_scipy, to_scipy, voronoi_areas
 from .propagate import biharmonic_matrix, propagate, propagate_normals, split
@@ -41,18 +42,25 @@ class Discretization:
 
 def discretize(net: CurveNetwork, spacing: float | None = None) -> Discretization:
     """Resample ``net`` at ``spacing`` (default: its median sample spacing), find its cycles and
-    tessellate them (Sections 3.2, 3.3)."""
+    tessellate them (Sections 3.2, 3.3).
+
+    The stages' :class:`NetworkError` name input points and curves; they leave here naming the
+    network's file and line too (:meth:`CurveNetwork.locate`).
+    """
     h = net.median_spacing() if spacing is None else spacing
     timings = {}
-    t = time.perf_counter()
-    rs = resample(net, h)
-    timings["resample"] = time.perf_counter() - t
-    t = time.perf_counter()
-    cyc = find_cycles(rs)
-    timings["cycles"] = time.perf_counter() - t
-    t = time.perf_counter()
-    tess = tessellate(rs, cyc)
-    timings["tessellate"] = time.perf_counter() - t
+    try:
+        t = time.perf_counter()
+        rs = resample(net, h)
+        timings["resample"] = time.perf_counter() - t
+        t = time.perf_counter()
+        cyc = find_cycles(rs)
+        timings["cycles"] = time.perf_counter() - t
+        t = time.perf_counter()
+        tess = tessellate(rs, cyc)
+        timings["tessellate"] = time.perf_counter() - t
+    except NetworkError as e:
+        raise net.locate(e) from None
     return Discretization(net, rs, cyc, tess, timings)
 
 
@@ -187,18 +195,28 @@ def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
     else:
         L2, M2, Q2_ff, Q2_fc, sys2 = L1, M1, Q1_ff, Q1_fc, sys1
 
-    Q, G = energy_matrices(L2, M2, energy)
+    # Each connected component is surfaced as it would be alone: scales are per component.
+    components = _components(problem.F, n)
+    Q, G = energy_matrices(L2, M2, energy, components)
     if soft_weight is None:
         k, w = c, None
     else:
         k = problem.n_hard
-        w = soft_weights(problem.X_c, problem.constraint_edges, k, soft_weight, float(jnp.sum(A_star)))
+        area = np.bincount(components, np.asarray(A_star))[components[:c]]
+        w = soft_weights(problem.X_c, problem.constraint_edges, k, soft_weight, area)
     reuse = energy == "area" and w is None  # then the final matrix is the propagation matrix
     es = energy_system(Q, G, problem.X_c, k, w, (lambda A: sys2) if reuse else make)
     clock("factorize")
     model = Model(from_scipy(problem.S), X_c, V_star, A_star, F, sys2, from_scipy(Q2_fc), es,
                   curvature, method)
     return model, keep, timings
+
+
+def _components(F: np.ndarray, n: int) -> np.ndarray:
+    """``(n,)`` the connected component of each vertex of the mesh ``F (m,3)``."""
+    E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]]])
+    A = sp.coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(n, n))
+    return connected_components(A, directed=False)[1]
 
 
 def _check_option(name, value, allowed):

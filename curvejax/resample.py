@@ -13,18 +13,21 @@ sparse matrix ``S (R,P)``: resampled positions are ``S @ points`` and resampled 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.interpolate import CubicSpline
+from scipy.interpolate import CubicSpline, PPoly
 
-from .errors import OptionError
+from .errors import NetworkError, OptionError
 from .network import CurveNetwork
 
 #: arc length is integrated with this many sub-steps per input interval.
 _ARC_SUBSTEPS = 16
 #: The largest mesh curvejax agrees to build (curve vertices here, all vertices in tessellate).
 MAX_VERTICES = 4_000_000
+#: A segment's spline may be at most this many times as long as its samples' polyline.
+MAX_STRETCH = 2.0
 
 
 @dataclass(frozen=True)
@@ -33,7 +36,8 @@ class Segment:
 
     ``samples (k,)`` are the input point indices from the start node to the end node, both
     included; ``vertices (r,)`` the resampled vertex ids, likewise from node to node;
-    ``start_tangent``/``end_tangent (3,)`` unit tangents pointing *into* the segment at each end.
+    ``start_tangent``/``end_tangent (3,)`` unit tangents pointing *into* the segment at each end;
+    ``length`` its arc length.
     """
 
     curve: int
@@ -42,6 +46,7 @@ class Segment:
     boundary: bool
     start_tangent: np.ndarray
     end_tangent: np.ndarray
+    length: float
 
     @property
     def start(self) -> int:
@@ -81,30 +86,36 @@ def resample(net: CurveNetwork, spacing: float) -> Resampling:
     """
     if not (np.isfinite(spacing) and spacing > 0):
         raise OptionError(f"spacing must be a positive number; got {spacing}")
-    length = sum(np.linalg.norm(np.diff(net.points[c.indices], axis=0), axis=1).sum() for c in net.curves)
+    nodes = net.nodes
+    node_vid = np.full(len(net.points), -1, dtype=np.int64)
+    node_vid[nodes] = np.arange(len(nodes))
+    runs = [(ci, curve, samples) for ci, curve in enumerate(net.curves)
+            for samples in _split_at_nodes(curve.indices, curve.closed, node_vid >= 0)]
+    # The splines first (their cost does not depend on the spacing): the size guard needs their
+    # arc length, which an outlying sample can make far longer than the samples' polyline.
+    splines = [_segment_spline(net.points[samples], _is_loop(samples)) for _, _, samples in runs]
+    for (ci, _, samples), spline in zip(runs, splines):
+        _check_stretch(net, ci, samples, spline)
+    length = sum(s.arc[-1] for s in splines)
     if length / spacing > MAX_VERTICES / 8:
         raise OptionError(
             f"spacing {spacing:.4g} would put about {length / spacing:.3g} vertices on the curves "
             f"alone; use a spacing of {8 * length / MAX_VERTICES:.3g} or more"
         )
-    nodes = net.nodes
-    node_vid = np.full(len(net.points), -1, dtype=np.int64)
-    node_vid[nodes] = np.arange(len(nodes))
 
     rows, cols, vals = [np.arange(len(nodes))], [nodes], [np.ones(len(nodes))]
     count = len(nodes)
     segments = []
-    for ci, curve in enumerate(net.curves):
-        for samples in _split_at_nodes(curve.indices, curve.closed, node_vid >= 0):
-            W, tangents = _segment_resampling(net.points[samples], spacing, _is_loop(samples))
-            inner = np.arange(count, count + len(W) - 2)
-            count += len(inner)
-            r, c = np.nonzero(W[1:-1])
-            rows.append(inner[r])
-            cols.append(samples[c])
-            vals.append(W[1:-1][r, c])
-            vertices = np.concatenate([[node_vid[samples[0]]], inner, [node_vid[samples[-1]]]])
-            segments.append(Segment(ci, samples, vertices, curve.boundary, *tangents))
+    for (ci, curve, samples), spline in zip(runs, splines):
+        W, tangents = _segment_resampling(spline, spacing)
+        inner = np.arange(count, count + len(W) - 2)
+        count += len(inner)
+        r, c = np.nonzero(W[1:-1])
+        rows.append(inner[r])
+        cols.append(samples[c])
+        vals.append(W[1:-1][r, c])
+        vertices = np.concatenate([[node_vid[samples[0]]], inner, [node_vid[samples[-1]]]])
+        segments.append(Segment(ci, samples, vertices, curve.boundary, *tangents, float(spline.arc[-1])))
     S = sp.csr_matrix(
         (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
         shape=(count, len(net.points)),
@@ -130,33 +141,63 @@ def _split_at_nodes(indices: np.ndarray, closed: bool, is_node: np.ndarray) -> l
     return [indices[a : b + 1] for a, b in zip(cuts[:-1], cuts[1:])]
 
 
-def _segment_resampling(X: np.ndarray, spacing: float, loop: bool):
-    """Resampling weights ``W (r,k)`` of one segment with input samples ``X (k,3)``.
+class _Spline(NamedTuple):
+    """A segment's cubic spline: chord-length parameters ``t (k,)`` of its samples, boundary
+    condition ``bc``, derivative ``speed``, and arc length ``arc (f,)`` at the parameters ``fine``."""
 
-    ``W @ X`` are the resampled points, first and last rows exactly the end nodes. Returns also
-    the unit tangents pointing into the segment at its two ends.
-    """
+    t: np.ndarray
+    bc: str
+    speed: PPoly
+    fine: np.ndarray
+    arc: np.ndarray
+
+
+def _segment_spline(X: np.ndarray, loop: bool) -> _Spline:
+    """The cubic spline through the samples ``X (k,3)`` of one segment, with its arc length."""
     t = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(X, axis=0), axis=1))])
     bc = "periodic" if loop else "not-a-knot"
-    curve = CubicSpline(t, X, bc_type=bc)
-    speed = curve.derivative()
-
-    # Arc length of the spline itself (not the chord lengths), on a fine grid, then inverted.
+    speed = CubicSpline(t, X, bc_type=bc).derivative()
+    # Arc length of the spline itself (not the chord lengths), on a fine grid.
     fine = np.concatenate(
         [np.linspace(a, b, _ARC_SUBSTEPS, endpoint=False) for a, b in zip(t[:-1], t[1:])] + [t[-1:]]
     )
     v = np.linalg.norm(speed(fine), axis=1)
     arc = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(fine))])
+    return _Spline(t, bc, speed, fine, arc)
+
+
+def _check_stretch(net: CurveNetwork, ci: int, samples: np.ndarray, spline: _Spline):
+    """A spline much longer than its samples' polyline does not follow them: it overshoots
+    around a sample far off the curve, or samples that double back."""
+    stretch = spline.arc[-1] / spline.t[-1]
+    if not stretch <= MAX_STRETCH:  # also NaN, from overflowing coordinates
+        k = int(np.argmax(np.diff(spline.t)))
+        raise NetworkError(
+            f"curve {ci} between nodes {samples[0]} and {samples[-1]}: the spline through its samples "
+            f"is {stretch:.3g} times as long as they are, so it cannot follow them; a sample is far "
+            f"off the curve or they double back. Its longest step is from point {samples[k]} to "
+            f"point {samples[k + 1]}: check those", curve=ci
+        )
+
+
+def _segment_resampling(spline: _Spline, spacing: float):
+    """Resampling weights ``W (r,k)`` of one segment with ``k`` input samples ``X (k,3)``.
+
+    ``W @ X`` are the resampled points, first and last rows exactly the end nodes. Returns also
+    the unit tangents pointing into the segment at its two ends.
+    """
+    t, arc = spline.t, spline.arc
     n_int = max(1, int(round(arc[-1] / spacing)))
-    t_out = np.interp(np.linspace(0, arc[-1], n_int + 1), arc, fine)
+    # Points uniformly spaced in arc length: the arc length inverted on the fine grid.
+    t_out = np.interp(np.linspace(0, arc[-1], n_int + 1), arc, spline.fine)
     t_out[0], t_out[-1] = t[0], t[-1]
 
     Y = np.eye(len(t))
-    if loop:
+    if spline.bc == "periodic":
         Y[-1] = Y[0]  # the closing sample is the first one again
-    basis = CubicSpline(t, Y, bc_type=bc)
+    basis = CubicSpline(t, Y, bc_type=spline.bc)
     W = basis(t_out)
     W[0], W[-1] = 0.0, 0.0
     W[0, 0] = W[-1, -1] = 1.0  # the nodes exactly, not to rounding
-    d0, d1 = speed(t[0]), -speed(t[-1])
+    d0, d1 = spline.speed(t[0]), -spline.speed(t[-1])
     return W, (d0 / np.linalg.norm(d0), d1 / np.linalg.norm(d1))

@@ -10,11 +10,14 @@ constraints.
   the mean vertex area, a constant that does not move the minimiser but keeps ``soft_weight``
   comparable between the two); matrix ``abar L M^-2 L``.
 
+A mesh of several connected components is surfaced as each component on its own would be:
+``abar`` and ``S`` below are taken per component.
+
 **Constraints.** Hard constraints are eliminated: the unknowns ``U`` are the free vertices.
 With ``soft_weight = w`` (Section 4.5) the curve vertices other than the nodes join the
 unknowns and the energy gains ``(w / S^1.5) sum_s l_s |v_s - v*_s|^2``: ``l_s`` the curve
 length a vertex stands for (half its two curve edges) and ``S`` the area of the propagated
-surface ``V*``, so that ``w`` is dimensionless, independent of the resolution, and the result
+surface ``V*`` (its component's), so that ``w`` is dimensionless, independent of the resolution, and the result
 moves and scales with the input (a bounding box would not turn with it). The nodes stay hard: they are where several curves agree.
 
 Setting the gradient to zero on ``U`` (known vertices ``K`` first in the vertex order):
@@ -55,23 +58,28 @@ class EnergySystem:
     k: int = field(metadata=dict(static=True))
 
 
-def energy_matrices(L: sp.spmatrix, M: np.ndarray, energy: str) -> tuple[sp.csr_matrix, sp.csr_matrix]:
-    """``(Q (n,n), G (n,n))`` of the energy (see the module docstring)."""
+def energy_matrices(L: sp.spmatrix, M: np.ndarray, energy: str,
+                    components: np.ndarray | None = None) -> tuple[sp.csr_matrix, sp.csr_matrix]:
+    """``(Q (n,n), G (n,n))`` of the energy (see the module docstring); ``components (n,)`` labels
+    the mesh's connected components (None: one)."""
     L = sp.csr_matrix(L)
     if energy == "area":
         return sp.csr_matrix(L @ sp.diags(1.0 / M) @ L), L
     if energy == "uniform":
-        abar = float(np.mean(M))
-        G = sp.csr_matrix(abar * (L @ sp.diags(1.0 / M)))
+        labels = np.zeros(len(M), np.int64) if components is None else components
+        abar = (np.bincount(labels, M) / np.bincount(labels))[labels]
+        # abar is constant on each component, where L is a block: Q stays symmetric.
+        G = sp.csr_matrix(L @ sp.diags(abar / M))
         return sp.csr_matrix(G @ sp.diags(1.0 / M) @ L), G
     raise OptionError(f"unknown energy {energy!r}; choose one of {ENERGIES}")
 
 
 def soft_weights(X_c: np.ndarray, curve_edges: np.ndarray, k: int, soft_weight: float,
-                 area: float) -> np.ndarray:
+                 area: float | np.ndarray) -> np.ndarray:
     """``w' l (c,)``: the soft penalty of each curve vertex (0 for the ``k`` hard nodes).
 
-    ``curve_edges (e,2)`` are the edges along the resampled curves between vertices of ``X_c``.
+    ``curve_edges (e,2)`` are the edges along the resampled curves between vertices of ``X_c``;
+    ``area``: the area ``S`` of ``V*``, or ``(c,)`` that of each curve vertex's component.
     """
     if not (np.isfinite(soft_weight) and soft_weight > 0):
         raise OptionError(f"soft_weight must be a positive number (or None for hard constraints); "

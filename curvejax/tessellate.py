@@ -19,8 +19,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 import triangle
+from scipy.spatial import cKDTree
 
-from .cycles import Cycles
+from .cycles import Cycles, describe_cycle
 from .errors import NetworkError, OptionError
 from .geometry import tangent_basis
 from .resample import MAX_VERTICES, Resampling
@@ -102,7 +103,8 @@ def tessellate(rs: Resampling, cycles: Cycles) -> Tessellation:
         if patch.fallback or _folds(uv):
             projected[i] = (replace(patch, fallback=True), _circle(rs.points[loop]))
     for pi, (loop, (patch, uv)) in enumerate(zip(cycles.loops, projected)):
-        points, local = _triangulate(uv, area, pi)
+        what = f"patch {pi} ({describe_cycle(rs, cycles.halfedges[pi])})"
+        points, local = _triangulate(uv, area, what, patch.fallback, lambda i: _vertex_name(rs, loop[i]))
         inner = points[len(loop) :]
         ids = np.concatenate([loop, np.arange(count, count + len(inner))])
         count += len(inner)
@@ -111,6 +113,8 @@ def tessellate(rs: Resampling, cycles: Cycles) -> Tessellation:
         UV.append(points[local])
         owner.append(np.full(len(local), pi))
         patches.append(patch)
+    if count == c:
+        _no_free_vertices(sum(abs(_signed_area(uv)) for _, uv in projected), rs.spacing)
     return Tessellation(
         np.concatenate(V), np.concatenate(F), np.concatenate(UV), np.concatenate(owner), c,
         tuple(patches),
@@ -125,6 +129,15 @@ def _check_size(area: float, h: float):
             f"spacing {h:.4g} would make about {n:.3g} vertices, more than the {MAX_VERTICES:.0e} "
             f"curvejax builds; use a spacing of {h_ok:.3g} or more (about 1e6 vertices)"
         )
+
+
+def _no_free_vertices(area: float, h: float):
+    # Suggest the spacing that gives about 100 free vertices.
+    h_ok = min(h / 2, np.sqrt(area / (_AREA_PER_VERTEX * 100)))
+    raise OptionError(
+        f"spacing {h:.4g} leaves no vertex inside the patches: every vertex is on a curve, so there "
+        f"is nothing to solve for; use a spacing of {h_ok:.3g} or less"
+    )
 
 
 def _project(X: np.ndarray, N: np.ndarray) -> tuple[Patch, np.ndarray]:
@@ -155,9 +168,18 @@ def _circle(X: np.ndarray) -> np.ndarray:
     return length / (2 * np.pi) * np.stack([np.cos(phi), np.sin(phi)], 1)
 
 
-def _triangulate(uv: np.ndarray, area: float, pi: int) -> tuple[np.ndarray, np.ndarray]:
+def _vertex_name(rs: Resampling, v: int) -> str:
+    if v < rs.n_nodes:
+        return f"node {rs.node_points[v]}"
+    seg = next(s for s in rs.segments if v in s.vertices)
+    return f"a vertex of curve {seg.curve}"
+
+
+def _triangulate(uv: np.ndarray, area: float, what: str, fallback: bool,
+                 name=str) -> tuple[np.ndarray, np.ndarray]:
     """Triangle's quality mesh of the polygon ``uv (k,2)``: ``(points (k+j,2), faces (t,3))``,
-    the ``k`` polygon vertices first (none added on the boundary).
+    the ``k`` polygon vertices first (none added on the boundary). In errors, ``what`` names the
+    patch and ``name(i)`` its ``i``-th vertex; ``fallback`` says whether ``uv`` is its circle.
 
     Triangle's refinement is not continuous in its input: a rounding-level change of the
     coordinates can change the mesh. So it is given the polygon in units of its RMS radius,
@@ -167,20 +189,46 @@ def _triangulate(uv: np.ndarray, area: float, pi: int) -> tuple[np.ndarray, np.n
     k = len(uv)
     scale = np.sqrt(np.mean(np.sum(uv**2, 1)))
     unit = np.round(uv / scale * _SNAP) / _SNAP
+    how = "on a circle (its projection on its plane folds)" if fallback else "on its plane"
+    _, first, count = np.unique(unit, axis=0, return_index=True, return_counts=True)
+    if (count > 1).any():
+        i, j = np.flatnonzero(np.all(unit == unit[first[count > 1][0]], axis=1))[:2]
+        raise NetworkError(
+            f"{what}: laid flat {how}, its boundary vertices {name(i)} and {name(j)} coincide to "
+            "1e-6 of its size, so it cannot be triangulated; merge nodes that nearly coincide, or "
+            "move apart curves that nearly touch there"
+        )
     seg = np.stack([np.arange(k), (np.arange(k) + 1) % k], 1)
     # p: the polygon's inside only; q: quality; a: area bound; Y: no Steiner points on the
     # boundary, so both patches along a curve share its vertices; Q: quiet.
     flags = f"pq{MIN_ANGLE}a{area / scale**2:.6g}YQ"
-    tri = triangle.triangulate({"vertices": unit, "segments": seg}, flags)
-    if "triangles" not in tri or len(tri["vertices"]) < k or not np.array_equal(tri["vertices"][:k], unit):
-        raise NetworkError(f"Triangle could not triangulate patch {pi}; its boundary may overlap itself")
-    P, t = tri["vertices"], tri["triangles"]
-    a, b = P[t[:, 1]] - P[t[:, 0]], P[t[:, 2]] - P[t[:, 0]]
-    cross = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
-    if (cross <= 0).any():
-        # Triangle's output is counter-clockwise; anything else is a degenerate patch.
-        raise NetworkError(f"patch {pi} triangulated with {int((cross <= 0).sum())} inverted triangle(s)")
+    try:
+        tri = triangle.triangulate({"vertices": unit, "segments": seg}, flags)
+    except (ValueError, RuntimeError):
+        tri = {}
+    P, t = tri.get("vertices", unit[:0]), tri.get("triangles", np.zeros((0, 3), np.int64))
+    failed = len(t) == 0 or len(P) < k or not np.array_equal(P[:k], unit)
+    if not failed:
+        a, b = P[t[:, 1]] - P[t[:, 0]], P[t[:, 2]] - P[t[:, 0]]
+        # Triangle's output is counter-clockwise; anything else is a degenerate patch. And where
+        # the boundary crosses itself Triangle splits it at the crossing: then the mesh's boundary
+        # is not the polygon's.
+        failed = bool((a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0] <= 0).any()) or not _bounded_by(t, seg, len(P))
+    if failed:
+        raise NetworkError(
+            f"{what} could not be triangulated laid flat {how}: its boundary overlaps itself; check "
+            "the curves around it for a loop or a fold"
+        )
     return P * scale, t
+
+
+def _bounded_by(t: np.ndarray, seg: np.ndarray, n: int) -> bool:
+    """Whether the boundary edges of the triangles ``t (m,3)`` over ``n`` points are exactly the
+    directed edges ``seg (k,2)``."""
+    key = np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]).astype(np.int64) @ [n, 1]
+    twin = np.concatenate([t[:, [1, 0]], t[:, [2, 1]], t[:, [0, 2]]]).astype(np.int64) @ [n, 1]
+    boundary = np.sort(key[~np.isin(key, twin, kind="sort")])
+    return np.array_equal(boundary, np.sort(seg @ [n, 1]))
 
 
 def _folds(uv: np.ndarray) -> bool:
@@ -193,25 +241,29 @@ def _signed_area(uv: np.ndarray) -> float:
     return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
 
 
-def _self_intersects(uv: np.ndarray, block: int = 512) -> bool:
-    """Whether two non-adjacent edges of the closed polygon ``uv (k,2)`` cross or overlap."""
+def _self_intersects(uv: np.ndarray) -> bool:
+    """Whether two non-adjacent edges of the closed polygon ``uv (k,2)`` cross or overlap.
+
+    Two edges can meet only if their midpoints are at most the longest edge apart: a k-d tree
+    lists those pairs, so a loop of resampled curves (edges about the spacing long) costs
+    O(k log k), not O(k^2) (a 70k-vertex loop took minutes that way).
+    """
     a, b = uv, np.roll(uv, -1, axis=0)
     k = len(uv)
-    for s in range(0, k, block):
-        i = np.arange(s, min(s + block, k))[:, None]
-        j = np.arange(k)[None, :]
-        adjacent = (j == i) | (j == (i + 1) % k) | (j == (i - 1) % k)
-        p, q, r, t = a[i], b[i], a[j], b[j]
-        d1, d2 = _orient(r, t, p), _orient(r, t, q)
-        d3, d4 = _orient(p, q, r), _orient(p, q, t)
-        crossing = (d1 * d2 < 0) & (d3 * d4 < 0)
-        # Collinear edges (straight curves) meet only if they overlap.
-        overlap = (d1 == 0) & (d2 == 0) & np.all(
-            (np.maximum(p, q) >= np.minimum(r, t)) & (np.maximum(r, t) >= np.minimum(p, q)), axis=-1
-        )
-        if ((crossing | overlap) & ~adjacent).any():
-            return True
-    return False
+    reach = np.linalg.norm(b - a, axis=1).max() * (1 + 1e-9)
+    i, j = cKDTree((a + b) / 2).query_pairs(reach, output_type="ndarray").T
+    apart = (j - i) % k > 1  # query_pairs gives i < j; edges k-1 and 0 are adjacent too
+    apart &= (i - j) % k > 1
+    i, j = i[apart], j[apart]
+    p, q, r, t = a[i], b[i], a[j], b[j]
+    d1, d2 = _orient(r, t, p), _orient(r, t, q)
+    d3, d4 = _orient(p, q, r), _orient(p, q, t)
+    crossing = (d1 * d2 < 0) & (d3 * d4 < 0)
+    # Collinear edges (straight curves) meet only if they overlap.
+    overlap = (d1 == 0) & (d2 == 0) & np.all(
+        (np.maximum(p, q) >= np.minimum(r, t)) & (np.maximum(r, t) >= np.minimum(p, q)), axis=-1
+    )
+    return bool((crossing | overlap).any())
 
 
 def _orient(a, b, c):

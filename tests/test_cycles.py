@@ -5,7 +5,7 @@ import pytest
 
 from curvejax import examples as ex
 from curvejax.cycles import find_cycles
-from curvejax.errors import NetworkError
+from curvejax.errors import NetworkError, OptionError
 from curvejax.network import Curve, CurveNetwork
 from curvejax.resample import resample
 
@@ -179,8 +179,9 @@ def test_interior_curve_tagged_boundary_is_reported(lilium, curve):
         traced(tagged, 0.1)
 
 
-def test_bridge_between_two_loops_has_the_same_patch_on_both_sides():
-    """Two boundary squares joined by a straight curve: that curve is not between two patches."""
+def bridged_squares() -> CurveNetwork:
+    """Two boundary squares joined by a straight curve (curve 2): that curve is not between two
+    patches."""
     def square(x0, k0):
         s = np.linspace(0, 1, 5)[:-1]
         P = np.concatenate([np.stack([s, 0 * s], 1), np.stack([1 + 0 * s, s], 1),
@@ -194,9 +195,12 @@ def test_bridge_between_two_loops_has_the_same_patch_on_both_sides():
     P = np.concatenate([Pa, Pb, bridge])
     N = np.tile([0.0, 0.0, 1.0], (len(P), 1))
     # Point 6 is (1, 0.5) on square a, point 16 + 14 is (2, 0.5) on square b.
-    net = CurveNetwork(P, N, [a, b, Curve([6, 32, 33, 34, 30])])
-    with pytest.raises(NetworkError, match=r"has the same patch on both sides"):
-        traced(net, 0.1)
+    return CurveNetwork(P, N, [a, b, Curve([6, 32, 33, 34, 30])])
+
+
+def test_bridge_between_two_loops_has_the_same_patch_on_both_sides():
+    with pytest.raises(NetworkError, match=r"a segment of curve 2 .* has the same patch on both sides"):
+        traced(bridged_squares(), 0.1)
 
 
 # -- ambiguous nodes -----------------------------------------------------------------------
@@ -241,3 +245,40 @@ def test_curve_along_the_node_normal():
     N[0] = rs.segments[0].start_tangent  # curve 0 leaves A along A's normal; n.n' = 0 is no flip
     with pytest.raises(NetworkError, match=r"curve 0 leaves node 0 along the node's normal"):
         traced(net.with_normals(N), 0.05)
+
+
+# -- coarse spacings -----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("boundary", [True, False])
+def test_spacing_longer_than_a_loop_is_refused_with_a_spacing_that_works(boundary):
+    """A circle of length 2 pi at spacing 10 would be one vertex: not a patch."""
+    net = circle_net(boundary)
+    with pytest.raises(OptionError, match=r"^spacing 10 leaves the cycle through node 0 along curve 0 "
+                                          r"with 1 vertex\(es\).*use a spacing of 1.57 or less"):
+        traced(net, 10.0)
+    _, cyc = traced(net, 1.57)
+    assert min(len(loop) for loop in cyc.loops) == 4
+
+
+# -- canonical order -----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", ["lilium", "torus"])
+def test_cycles_do_not_depend_on_curve_order_or_direction(request, name):
+    """Each cycle starts at the half-edge leaving its smallest node (by input point index), the
+    cycles in that order: reordered and reversed curves give the same loops, point for point."""
+    net = request.getfixturevalue("lilium") if name == "lilium" else ex.torus(grid=(3, 3), spacing=0.5)
+    rs, cyc = traced(net, 0.1)
+    order = np.roll(np.arange(len(net.curves)), 1)
+    other = CurveNetwork(net.points, net.normals,
+                         [c.reversed() if i % 2 == 0 else c for i, c in enumerate(net.curves[j] for j in order)])
+    rs2, cyc2 = traced(other, 0.1)
+    assert len(cyc2.loops) == len(cyc.loops)
+    for a, b in zip(cyc.loops, cyc2.loops):
+        np.testing.assert_allclose(rs2.points[b], rs.points[a], rtol=0, atol=1e-12)
+    # Each starts at its smallest node, leaving it towards the smaller of its two neighbours.
+    for he in cyc.halfedges:
+        starts = [rs.node_points[rs.segments[h // 2].start if h % 2 == 0 else rs.segments[h // 2].end]
+                  for h in he]
+        assert starts[0] == min(starts)

@@ -179,21 +179,23 @@ def test_missing_file_and_folder(tmp_path):
 
 
 @pytest.mark.parametrize(
-    "content, phrase",
+    "content, where, phrase",
     [
-        (edit(3, " 1 0 nan  0 0 1"), "point 1 has a position that is not finite"),
-        (edit(4, " 1 1 0  inf 0 1"), "point 2 has a normal that is not finite"),
-        (edit(11, " 0 4 5"), "point index 5 is out of range"),
-        ("0\n0\n", "no points"),
+        (edit(3, " 1 0 nan  0 0 1"), ", line 3: ", "point 1 has a position that is not finite"),
+        (edit(4, " 1 1 0  inf 0 1"), ", line 4: ", "point 2 has a normal that is not finite"),
+        (edit(11, " 0 4 5"), ", line 11: ", "curve 1, position 2: point index 5 is out of range"),
+        (edit(6, " 0.5 0.5 0.25  0 0 -1"), ", line 6: ", "curve 1: the normals flip between positions 0 and 1"),
+        ("\n" + edit(11, " 0 4"), ", line 12: ", "curve 1 is open and its end point 4 meets no other"),
+        ("0\n0\n", ": ", "the network has no points"),
     ],
-    ids=["nan", "inf", "index-range", "no-points"],
+    ids=["nan", "inf", "index-range", "flip", "dangling", "no-points"],
 )
-def test_bad_values_raise_network_error_naming_the_file(tmp_path, content, phrase):
+def test_bad_values_raise_network_error_naming_the_file_and_line(tmp_path, content, where, phrase):
+    """Errors about a point name its row, errors about a curve its index line."""
     (tmp_path / "v.net").write_text(content)
     with pytest.raises(NetworkError) as info:
         read_net(tmp_path / "v.net")
-    assert str(info.value).startswith(f"{tmp_path / 'v.net'}: ")
-    assert phrase in str(info.value)
+    assert str(info.value).startswith(f"{tmp_path / 'v.net'}{where}{phrase}")
 
 
 # -- write_net -------------------------------------------------------------------------------

@@ -15,11 +15,12 @@ import pytest
 
 from curvejax import examples as ex
 from curvejax.cycles import find_cycles
-from curvejax.errors import OptionError
+from curvejax.errors import NetworkError, OptionError
 from curvejax.network import Curve, CurveNetwork
 from curvejax.pipeline import discretize
 from curvejax.resample import MAX_VERTICES, resample
-from curvejax.tessellate import _circle, _folds, _project, _self_intersects, _signed_area, tessellate
+from curvejax.tessellate import (_circle, _folds, _project, _self_intersects, _signed_area, _triangulate,
+                                 tessellate)
 
 TABLE1_SPACING = 0.0255
 
@@ -327,6 +328,54 @@ def test_folded_patch_falls_back_to_the_circle(reverse):
     a = cross2(t.uv[:, 1] - t.uv[:, 0], t.uv[:, 2] - t.uv[:, 0])
     assert np.all(a > 0)
     assert np.array_equal(t.V0[: t.n_constrained], rs.points)
+
+
+def band_with_close_nodes(gap=1e-8):
+    """The wrapped band cut into two boundary curves at its point 0 and at a new point ``gap``
+    before it: nodes 0 and 200, joined one way by the whole band and the other by a curve of
+    length ``gap``."""
+    band = wrapped_band()
+    P, N = band.points, band.normals
+    k = len(P)
+    near = P[0] + gap * (P[-1] - P[0]) / np.linalg.norm(P[-1] - P[0])
+    return CurveNetwork(np.vstack([P, near]), np.vstack([N, N[:1]]),
+                        [Curve(np.r_[np.arange(k), k], boundary=True), Curve([k, 0], boundary=True)])
+
+
+def test_folded_patch_whose_circle_fails_names_its_cycle():
+    """On the fallback circle, the 1e-8 curve is shorter than Triangle's snapping grid: its two
+    nodes would be one vertex. The error names the patch by its nodes and curves."""
+    with pytest.raises(NetworkError) as e:
+        discretize(band_with_close_nodes(), 0.05)
+    assert str(e.value).startswith(
+        "patch 0 (the cycle through nodes 0, 200 along curves 0, 1): laid flat on a circle (its "
+        "projection on its plane folds), its boundary vertices node 0 and node 200 coincide")
+    assert "merge nodes that nearly coincide" in str(e.value)
+    # 1e-4 apart they are distinct vertices, and the circle works.
+    assert discretize(band_with_close_nodes(1e-4), 0.05).tessellation.fallback == (0,)
+
+
+def test_triangle_splitting_a_crossing_boundary_is_an_error():
+    """Triangle meshes a bow tie by inserting the crossing: that mesh's boundary is not the
+    polygon's, which must not pass as a patch."""
+    bow = np.array([[0, 0], [1, 1], [1, 0], [0, 1.0]])
+    with pytest.raises(NetworkError, match=r"^patch 7 could not be triangulated laid flat on its plane: "
+                                           r"its boundary overlaps itself"):
+        _triangulate(bow, 0.01, "patch 7", False)
+    P, t = _triangulate(bow[[0, 2, 1, 3]], 0.01, "patch 7", False)
+    assert len(P) > 4 and np.array_equal(P[:4], bow[[0, 2, 1, 3]])
+
+
+@pytest.mark.parametrize("net, spacing, suggested", [(ex.sphere(spacing=0.3), 100.0, 0.285),
+                                                     (ex.torus(spacing=0.5), 100.0, 1.57)])
+def test_spacing_leaving_no_free_vertex_suggests_one(net, spacing, suggested):
+    """Every vertex on a curve: nothing to solve for. The suggestion aims at 100 free vertices from
+    the patches' flat areas at the coarse spacing (measured: sphere 120, torus 48)."""
+    with pytest.raises(OptionError, match=rf"spacing 100 leaves no vertex inside the patches.*use a "
+                                          rf"spacing of {suggested} or less"):
+        discretize(net, spacing)
+    t = discretize(net, suggested).tessellation
+    assert 40 < len(t.V0) - t.n_constrained < 200
 
 
 def test_unsheared_band_folds_but_needs_no_fallback():

@@ -1,0 +1,218 @@
+"""Every failure mode through the command line: status 2, one line ``error: ...`` that says what
+and where, no traceback, and no output file.
+
+Each row of ``FAILURES`` is one broken input; the same input through the API raises the listed
+:mod:`curvejax.errors` class. Two failures cannot be reached from the command line and are
+tested through the API below: a system without constraints (every network has its curve
+vertices) and, in the default run, CG that does not converge (a real case that runs long is
+marked slow).
+"""
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+import pytest
+from test_cycles import bridged_squares, circle_net, lens
+from test_io import LINES, VALID, edit
+from test_tessellate import band_with_close_nodes
+
+import curvejax
+from curvejax import examples
+from curvejax.cli import main
+from curvejax.errors import FormatError, NetworkError, OptionError, SolveError
+from curvejax.io import read_net, write_net
+from curvejax.network import Curve, CurveNetwork
+from curvejax.pipeline import discretize
+
+
+def tagged_interior(lilium) -> CurveNetwork:
+    """Lilium with its interior curve 1 tagged as boundary too."""
+    return CurveNetwork(lilium.points, lilium.normals,
+                        [Curve(c.indices, boundary=i in (0, 1)) for i, c in enumerate(lilium.curves)])
+
+
+@dataclass
+class Failure:
+    """``make(fixture)`` gives the input: text, bytes, a network, or None for no file;
+    ``phrase`` must follow ``error: `` (after ``{path}`` when it contains it)."""
+
+    id: str
+    make: Callable
+    error: type
+    phrase: str
+    args: tuple = ()
+
+
+FAILURES = [
+    # -- files
+    Failure("missing", lambda get: None, FormatError, "{path}: no such file; check the path"),
+    Failure("folder", lambda get: "folder", FormatError, "{path}: this is a folder, not a file"),
+    Failure("empty", lambda get: "", FormatError, "{path}, line 1: the file is empty"),
+    Failure("nul-bytes", lambda get: edit(3, "\0\1\2").encode(), FormatError,
+            "{path}, line 3: this is not a text file (it holds NUL bytes)"),
+    Failure("not-utf8", lambda get: edit(4, " 1 1 0 \xff 0 1").encode("latin-1"), FormatError,
+            "{path}, line 4: this is not UTF-8 text"),
+    Failure("non-numeric", lambda get: edit(3, " 1 0 zero  0 0 1"), FormatError,
+            "{path}, line 3: 'zero' (field 3) is not a number; fix it"),
+    Failure("short-row", lambda get: edit(4, " 1 1 0  0 0"), FormatError,
+            "{path}, line 4: a point row has six numbers (x y z nx ny nz) but this one has 5"),
+    Failure("non-integer-index", lambda get: edit(11, " 0 4.5 2"), FormatError,
+            "{path}, line 11: '4.5' (field 2) is not a point index"),
+    Failure("point-count-too-large", lambda get: edit(1, "7"), FormatError,
+            "{path}, line 7: found only 5 point rows where line 1 announces 7"),
+    Failure("point-count-too-small", lambda get: edit(1, "4"), FormatError,
+            "{path}, line 6: expected the number of curves (one integer) but found a row of six"),
+    Failure("curve-count-too-large", lambda get: edit(7, "3"), FormatError,
+            "{path}, line 11: the file ends after 2 of the 3 curves announced on line 7"),
+    Failure("truncated-in-points", lambda get: "\n".join(LINES[:4]), FormatError,
+            "{path}, line 4: the file ends after 3 of the 5 point rows announced on line 1"),
+    Failure("truncated-in-curves", lambda get: "\n".join(LINES[:9]), FormatError,
+            "{path}, line 9: the file ends after 1 of the 2 curves announced on line 7"),
+    Failure("trailing-data", lambda get: VALID + "0\n 1 3\n", FormatError,
+            "{path}, line 12: unexpected data from line 12 on, after the last of the 2 curves"),
+    # -- values
+    Failure("nan-position", lambda get: edit(3, " 1 0 nan  0 0 1"), NetworkError,
+            "{path}, line 3: point 1 has a position that is not finite"),
+    Failure("infinite-normal", lambda get: edit(4, " 1 1 0  inf 0 1"), NetworkError,
+            "{path}, line 4: point 2 has a normal that is not finite"),
+    Failure("zero-normal", lambda get: edit(4, " 1 1 0  0 0 0"), NetworkError,
+            "{path}, line 4: point 2 has a zero normal"),
+    Failure("duplicated-point", lambda get: edit(9, " 0 1 1 2 3 0"), NetworkError,
+            "{path}, line 9: curve 0, positions 1 and 2 (points 1 and 1) are the same point twice"),
+    Failure("index-out-of-range", lambda get: edit(11, " 0 4 5"), NetworkError,
+            "{path}, line 11: curve 1, position 2: point index 5 is out of range"),
+    Failure("negative-index", lambda get: edit(11, " 0 -4 2"), NetworkError,
+            "{path}, line 11: curve 1, position 1: point index -4 is out of range"),
+    Failure("one-point-curve", lambda get: edit(7, "3") + "0\n 2\n", NetworkError,
+            "{path}, line 13: curve 2 has 1 point(s); a curve needs at least two"),
+    # -- structure
+    Failure("dangling-curve", lambda get: edit(11, " 0 4"), NetworkError,
+            "{path}, line 11: curve 1 is open and its end point 4 meets no other curve"),
+    Failure("flipped-normals", lambda get: edit(6, " 0.5 0.5 0.25  0 0 -1"), NetworkError,
+            "{path}, line 6: curve 1: the normals flip between positions 0 and 1 (points 0 and 4"),
+    Failure("ambiguous-node", lambda get: lens(0.0), NetworkError,
+            "{path}, line 2: at node 0, curves 1 and 0 leave in the same direction", ("--spacing", "0.05")),
+    Failure("interior-curve-tagged-boundary", lambda get: tagged_interior(get("lilium")), NetworkError,
+            "{path}, line 407: a boundary segment of curve 1 (between nodes 2 and 3) borders 2 patch(es) "
+            "instead of 1"),
+    Failure("curve-bridging-two-patches", lambda get: bridged_squares(), NetworkError,
+            "{path}, line 43: a segment of curve 2 (between nodes 6 and 30) has the same patch on both "
+            "sides", ("--spacing", "0.1")),
+    Failure("folded-patch-fallback-fails", lambda get: band_with_close_nodes(), NetworkError,
+            "{path}: patch 0 (the cycle through nodes 0, 200 along curves 0, 1): laid flat on a circle",
+            ("--spacing", "0.05")),
+    Failure("spacing-too-fine-for-curves", lambda get: examples.sphere(spacing=0.3), OptionError,
+            "spacing 1e-05 would put about 1.88e+06 vertices on the curves alone; use a spacing of "
+            "3.75e-05 or more", ("--spacing", "1e-5")),
+    Failure("spacing-too-fine-for-patches", lambda get: examples.sphere(spacing=0.3), OptionError,
+            "spacing 0.0017 would make about 4.43e+06 vertices, more than the 4e+06 curvejax builds; "
+            "use a spacing of 0.00358 or more", ("--spacing", "1.7e-3")),
+    Failure("spacing-too-coarse-for-a-loop", lambda get: circle_net(True), OptionError,
+            "spacing 10 leaves the cycle through node 0 along curve 0 with 1 vertex(es)",
+            ("--spacing", "10")),
+    Failure("spacing-leaves-no-free-vertex", lambda get: examples.sphere(spacing=0.3), OptionError,
+            "spacing 100 leaves no vertex inside the patches", ("--spacing", "100")),
+]
+
+
+def _write_input(tmp_path, failure: Failure, get) -> str:
+    path = tmp_path / f"{failure.id}.net"
+    content = failure.make(get)
+    if content == "folder":
+        path.mkdir()
+    elif isinstance(content, CurveNetwork):
+        write_net(path, content)
+    elif isinstance(content, bytes):
+        path.write_bytes(content)
+    elif content is not None:
+        path.write_text(content)
+    return str(path)
+
+
+def run_cli(argv, tmp_path, capsys):
+    """``curvejax argv...`` in this process: ``(status, stderr lines)``, checking that nothing
+    was written to ``tmp_path`` (beyond what was there) and that no traceback was printed."""
+    before = set(tmp_path.rglob("*"))
+    try:
+        status = main(argv)
+    except SystemExit as e:  # argparse's own exits
+        status = e.code
+    out, err = capsys.readouterr()
+    assert "Traceback" not in out + err
+    assert set(tmp_path.rglob("*")) == before, "an output (or temporary) file was left behind"
+    return status, err.strip().splitlines()
+
+
+@pytest.mark.parametrize("failure", FAILURES, ids=[f.id for f in FAILURES])
+def test_failure_is_one_error_line_status_2_and_no_output(tmp_path, capsys, request, failure):
+    path = _write_input(tmp_path, failure, request.getfixturevalue)
+    out = tmp_path / "out.obj"
+    status, err = run_cli(["surface", path, "-o", str(out), *failure.args], tmp_path, capsys)
+    assert status == 2
+    assert len(err) == 1, err
+    assert err[0].startswith("error: " + failure.phrase.format(path=path)), err[0]
+    # The same input through the API raises the listed class.
+    spacing = float(failure.args[1]) if failure.args else None
+    with pytest.raises(failure.error):
+        discretize(read_net(path), spacing)
+
+
+def test_non_unit_normals_are_normalised_with_a_one_line_warning(tmp_path, capsys, lilium):
+    """Normals of any non-zero length are data: normalised, with one warning line past 1e-3."""
+    lines = open(lilium.source).read().split("\n")
+    row = lines[8].split()  # point 7
+    lines[8] = " ".join(row[:3] + [repr(3 * float(v)) for v in row[3:]])
+    path = tmp_path / "long.net"
+    path.write_text("\n".join(lines))
+    with pytest.warns(UserWarning, match="point 7 has length 3"):
+        np.testing.assert_allclose(read_net(path).normals, lilium.normals, rtol=0, atol=1e-15)
+    out = tmp_path / "long.obj"
+    assert main(["surface", str(path), "--spacing", "0.08", "-o", str(out)]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"warning: {path}: normals are not unit (point 7 has length 3); normalising them"]
+    assert out.stat().st_size > 0
+
+
+def test_failed_write_leaves_no_output(tmp_path, capsys, monkeypatch, lilium):
+    """The outputs are written to temporary files, moved into place only once all are written:
+    when the mesh cannot be written, no stats file is left either. (Lilium at the spacing of the
+    test above: the same shapes, so nothing is compiled again.)"""
+    import curvejax.io
+
+    def refuse(path, V, F):
+        raise curvejax.errors.FormatError("cannot write the file (No space left on device)", str(path))
+
+    monkeypatch.setattr(curvejax.io, "write_mesh", refuse)
+    stats = tmp_path / "s.json"
+    status, err = run_cli(["surface", lilium.source, "--spacing", "0.08", "-o",
+                           str(tmp_path / "s.obj"), "--stats", str(stats)], tmp_path, capsys)
+    assert status == 2 and err == [f"error: {tmp_path / 's.obj'}: cannot write the file (No space "
+                                   "left on device)"]
+
+
+# -- failures the command line cannot reach ------------------------------------------------
+
+
+def test_system_without_constraints():
+    """surface_mesh with no constrained vertex: nothing fixes the surface in space."""
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0.0]])
+    F = np.array([[0, 1, 2], [1, 3, 2]])
+    empty = np.zeros((0, 3))
+    with pytest.raises(SolveError, match="surface_mesh needs constrained vertices: b is empty"):
+        curvejax.surface_mesh(V, F, np.zeros(0, int), empty, empty)
+
+
+@pytest.mark.slow
+def test_cg_not_converged_through_the_cli(tmp_path, capsys):
+    """A lens whose curves meet at 0.6 degrees: its sliver triangles make the biharmonic system
+    so ill-conditioned that Jacobi-preconditioned CG stops at its iteration limit (measured:
+    relative residual 8.3e-6 after 10310 iterations); the direct solver copes. About a minute."""
+    path = tmp_path / "lens.net"
+    write_net(path, lens(0.6, k=35))
+    argv = ["surface", str(path), "--spacing", "0.03", "-o", str(tmp_path / "lens.obj")]
+    status, err = run_cli(argv + ["--solver", "cg"], tmp_path, capsys)
+    assert status == 2 and len(err) == 1
+    assert err[0].startswith("error: the final solve did not converge (relative residual ")
+    assert "CG stopped at its limit of 10310 iterations; use solver='direct'" in err[0]
+    assert main(argv + ["--solver", "direct"]) == 0
