@@ -14,8 +14,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.csgraph import connected_components
 from jax.experimental import sparse as jsparse
+from scipy.sparse.csgraph import connected_components
 
 from .curvature import CURVATURES, mean_curvature_vectors, normalize, scalar_curvature
 from .cycles import Cycles, find_cycles

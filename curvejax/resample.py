@@ -95,7 +95,7 @@ def resample(net: CurveNetwork, spacing: float) -> Resampling:
     # arc length, which an outlying sample can make far longer than the samples' polyline.
     splines = [_segment_spline(net.points[samples], _is_loop(samples)) for _, _, samples in runs]
     for (ci, _, samples), spline in zip(runs, splines):
-        _check_stretch(net, ci, samples, spline)
+        _check_stretch(ci, samples, spline)
     length = sum(s.arc[-1] for s in splines)
     if length / spacing > MAX_VERTICES / 8:
         raise OptionError(
@@ -166,7 +166,7 @@ def _segment_spline(X: np.ndarray, loop: bool) -> _Spline:
     return _Spline(t, bc, speed, fine, arc)
 
 
-def _check_stretch(net: CurveNetwork, ci: int, samples: np.ndarray, spline: _Spline):
+def _check_stretch(ci: int, samples: np.ndarray, spline: _Spline):
     """A spline much longer than its samples' polyline does not follow them: it overshoots
     around a sample far off the curve, or samples that double back."""
     stretch = spline.arc[-1] / spline.t[-1]

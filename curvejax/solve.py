@@ -17,8 +17,9 @@ A mesh of several connected components is surfaced as each component on its own 
 With ``soft_weight = w`` (Section 4.5) the curve vertices other than the nodes join the
 unknowns and the energy gains ``(w / S^1.5) sum_s l_s |v_s - v*_s|^2``: ``l_s`` the curve
 length a vertex stands for (half its two curve edges) and ``S`` the area of the propagated
-surface ``V*`` (its component's), so that ``w`` is dimensionless, independent of the resolution, and the result
-moves and scales with the input (a bounding box would not turn with it). The nodes stay hard: they are where several curves agree.
+surface ``V*`` (its component's), so that ``w`` is dimensionless, independent of the
+resolution, and the result moves and scales with the input (a bounding box would not turn
+with it). The nodes stay hard: they are where several curves agree.
 
 Setting the gradient to zero on ``U`` (known vertices ``K`` first in the vertex order):
 

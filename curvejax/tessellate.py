@@ -5,7 +5,9 @@ points) and triangulated by Shewchuk's Triangle with quality triangles, an area 
 spacing ``h``, and no Steiner points on the boundary, so that neighbouring patches share exactly
 the curve vertices. When the projection is not a simple counter-clockwise polygon (it folds
 over), the cycle is instead embedded injectively on a circle by arc length, and the patch is
-listed in ``Tessellation.fallback``.
+listed in ``Tessellation.fallback``. A patch that cannot be triangulated either way (its
+boundary vertices coincide once laid flat, or Triangle's mesh is not bounded by the polygon)
+raises a :class:`~curvejax.errors.NetworkError` naming its cycle by nodes and curves.
 
 The merged mesh numbers the ``c`` curve vertices first (the resampled network's order), then the
 free vertices patch by patch. Triangles are counter-clockwise seen from the side the normals
@@ -27,7 +29,8 @@ from .geometry import tangent_basis
 from .resample import MAX_VERTICES, Resampling
 
 #: Triangle's area bound, in units of h^2. With MIN_ANGLE = 30 it makes the mean edge of the
-#: interior triangles equal to h (1.003 h on Table 1's sphere, 19610 free vertices; paper 19545).
+#: interior triangles equal to h (1.005 h on Table 1's sphere at h = 0.0255, 19525 free vertices;
+#: paper 19545).
 AREA_FACTOR = 0.65
 #: Triangle's minimum angle (degrees) for quality triangles.
 MIN_ANGLE = 30
@@ -113,8 +116,7 @@ def tessellate(rs: Resampling, cycles: Cycles) -> Tessellation:
         UV.append(points[local])
         owner.append(np.full(len(local), pi))
         patches.append(patch)
-    if count == c:
-        _no_free_vertices(sum(abs(_signed_area(uv)) for _, uv in projected), rs.spacing)
+    _check_free_vertices(count - c, sum(abs(_signed_area(uv)) for _, uv in projected), rs.spacing)
     return Tessellation(
         np.concatenate(V), np.concatenate(F), np.concatenate(UV), np.concatenate(owner), c,
         tuple(patches),
@@ -131,8 +133,11 @@ def _check_size(area: float, h: float):
         )
 
 
-def _no_free_vertices(area: float, h: float):
-    # Suggest the spacing that gives about 100 free vertices.
+def _check_free_vertices(n_free: int, area: float, h: float):
+    """Without free vertices there is nothing to solve for: suggest a spacing that gives about
+    100 from the patches' flat ``area``."""
+    if n_free:
+        return
     h_ok = min(h / 2, np.sqrt(area / (_AREA_PER_VERTEX * 100)))
     raise OptionError(
         f"spacing {h:.4g} leaves no vertex inside the patches: every vertex is on a curve, so there "
@@ -179,7 +184,8 @@ def _triangulate(uv: np.ndarray, area: float, what: str, fallback: bool,
                  name=str) -> tuple[np.ndarray, np.ndarray]:
     """Triangle's quality mesh of the polygon ``uv (k,2)``: ``(points (k+j,2), faces (t,3))``,
     the ``k`` polygon vertices first (none added on the boundary). In errors, ``what`` names the
-    patch and ``name(i)`` its ``i``-th vertex; ``fallback`` says whether ``uv`` is its circle.
+    patch and ``name(i)`` its ``i``-th vertex (default: ``i``); ``fallback`` says whether ``uv``
+    is its circle embedding.
 
     Triangle's refinement is not continuous in its input: a rounding-level change of the
     coordinates can change the mesh. So it is given the polygon in units of its RMS radius,
@@ -246,7 +252,7 @@ def _self_intersects(uv: np.ndarray) -> bool:
 
     Two edges can meet only if their midpoints are at most the longest edge apart: a k-d tree
     lists those pairs, so a loop of resampled curves (edges about the spacing long) costs
-    O(k log k), not O(k^2) (a 70k-vertex loop took minutes that way).
+    O(k log k), not O(k^2) (four loops of 18k vertices took three minutes that way).
     """
     a, b = uv, np.roll(uv, -1, axis=0)
     k = len(uv)

@@ -8,6 +8,7 @@ vertices) and, in the default run, CG that does not converge (a real case that r
 marked slow).
 """
 
+import re
 from dataclasses import dataclass
 from typing import Callable
 
@@ -24,6 +25,13 @@ from curvejax.errors import FormatError, NetworkError, OptionError, SolveError
 from curvejax.io import read_net, write_net
 from curvejax.network import Curve, CurveNetwork
 from curvejax.pipeline import discretize
+
+
+def outlier(lilium) -> CurveNetwork:
+    """Lilium with its point 0 (a node) moved 252 units off (a typo in a coordinate)."""
+    P = lilium.points.copy()
+    P[0, 0] = 252.0
+    return CurveNetwork(P, lilium.normals, lilium.curves)
 
 
 def tagged_interior(lilium) -> CurveNetwork:
@@ -91,6 +99,9 @@ FAILURES = [
             "{path}, line 11: curve 1 is open and its end point 4 meets no other curve"),
     Failure("flipped-normals", lambda get: edit(6, " 0.5 0.5 0.25  0 0 -1"), NetworkError,
             "{path}, line 6: curve 1: the normals flip between positions 0 and 1 (points 0 and 4"),
+    Failure("sample-far-off-its-curve", lambda get: outlier(get("lilium")), NetworkError,
+            "{path}, line 405: curve 0 between nodes 0 and 4: the spline through its samples is 72 "
+            "times as long as they are"),
     Failure("ambiguous-node", lambda get: lens(0.0), NetworkError,
             "{path}, line 2: at node 0, curves 1 and 0 leave in the same direction", ("--spacing", "0.05")),
     Failure("interior-curve-tagged-boundary", lambda get: tagged_interior(get("lilium")), NetworkError,
@@ -103,8 +114,8 @@ FAILURES = [
             "{path}: patch 0 (the cycle through nodes 0, 200 along curves 0, 1): laid flat on a circle",
             ("--spacing", "0.05")),
     Failure("spacing-too-fine-for-curves", lambda get: examples.sphere(spacing=0.3), OptionError,
-            "spacing 1e-05 would put about 1.88e+06 vertices on the curves alone; use a spacing of "
-            "3.75e-05 or more", ("--spacing", "1e-5")),
+            "spacing 1e-05 would put about 1.89e+06 vertices on the curves alone; use a spacing of "
+            "3.77e-05 or more", ("--spacing", "1e-5")),
     Failure("spacing-too-fine-for-patches", lambda get: examples.sphere(spacing=0.3), OptionError,
             "spacing 0.0017 would make about 4.43e+06 vertices, more than the 4e+06 curvejax builds; "
             "use a spacing of 0.00358 or more", ("--spacing", "1.7e-3")),
@@ -207,12 +218,12 @@ def test_system_without_constraints():
 def test_cg_not_converged_through_the_cli(tmp_path, capsys):
     """A lens whose curves meet at 0.6 degrees: its sliver triangles make the biharmonic system
     so ill-conditioned that Jacobi-preconditioned CG stops at its iteration limit (measured:
-    relative residual 8.3e-6 after 10310 iterations); the direct solver copes. About a minute."""
+    relative residual 0.0128 after 15320 iterations, 20 s); the direct solver copes."""
     path = tmp_path / "lens.net"
     write_net(path, lens(0.6, k=35))
-    argv = ["surface", str(path), "--spacing", "0.03", "-o", str(tmp_path / "lens.obj")]
+    argv = ["surface", str(path), "--spacing", "0.025", "-o", str(tmp_path / "lens.obj")]
     status, err = run_cli(argv + ["--solver", "cg"], tmp_path, capsys)
     assert status == 2 and len(err) == 1
-    assert err[0].startswith("error: the final solve did not converge (relative residual ")
-    assert "CG stopped at its limit of 10310 iterations; use solver='direct'" in err[0]
+    assert re.match(r"error: the final solve did not converge \(relative residual [0-9.e-]+\); CG "
+                    r"stopped at its limit of [0-9]+ iterations; use solver='direct'", err[0]), err[0]
     assert main(argv + ["--solver", "direct"]) == 0

@@ -12,7 +12,7 @@ import pytest
 import scipy.sparse as sp
 
 from curvejax import examples as ex
-from curvejax.errors import OptionError
+from curvejax.errors import NetworkError, OptionError
 from curvejax.network import Curve, CurveNetwork
 from curvejax.pipeline import discretize
 from curvejax.resample import MAX_VERTICES, resample
@@ -261,3 +261,27 @@ def test_oversize_guard_suggests_a_spacing(sphere):
     # tests/test_tessellate.py::test_discretize_at_a_tiny_spacing_is_refused_before_resampling).
     with pytest.raises(OptionError, match="use a spacing of"):
         discretize(sphere, 1e-5)
+
+
+def test_spline_far_longer_than_its_samples_is_refused():
+    """A node far off its curve makes the chord-length spline overshoot wildly (found by the
+    property tests: a lilium node moved 252 units made 2e6 curve vertices in a minute, past the
+    size guard, which then measured chords). The guard now measures the splines, and a spline
+    over twice its samples' length is an error naming the curve and its longest step.
+
+    A unit circle as two half circles, nodes 0 and 20; node 0 moved to x = 5 stretches the upper
+    half's spline 1.3 times (allowed), to x = 20 3.1 times (measured)."""
+    t = np.linspace(0, 2 * np.pi, 41)[:-1]
+    P = np.stack([np.cos(t), np.sin(t), 0 * t], 1)
+    N = np.tile([0, 0, 1.0], (40, 1))
+    halves = [Curve(np.arange(21), boundary=True), Curve(np.r_[np.arange(20, 40), 0], boundary=True)]
+    for far, ok in [(5.0, True), (20.0, False)]:
+        P[0] = [far, 0, 0]
+        net = CurveNetwork(P, N, halves)
+        if ok:
+            resample(net, 0.1)
+            continue
+        with pytest.raises(NetworkError, match=r"^curve 0 between nodes 0 and 20: the spline through "
+                                               r"its samples is 3.12 times as long as they are.*longest "
+                                               r"step is from point 0 to point 1: check those"):
+            resample(net, 0.1)

@@ -1,7 +1,7 @@
 """Per-patch Triangle meshes merged into one mesh (curvejax.tessellate, paper Section 3.3).
 
-Measured on this code: Table 1's sphere (spacing 0.0255) has 738 constrained and 19613 free
-vertices (paper: 738 / 19545); its mean free-to-free edge is 1.004 h.
+Measured on this code: Table 1's sphere (spacing 0.0255) has 738 constrained and 19525 free
+vertices (paper: 738 / 19545); its mean free-to-free edge is 1.005 h.
 
 Triangle is given each polygon snapped to a grid of 2^-20 of its RMS radius (so that a rigid
 motion of the input gives the same mesh): the curve vertices' ``uv`` are their projections to
@@ -226,7 +226,7 @@ def test_table_1_sphere_sizes():
     t = d.tessellation
     n_free = len(t.V0) - t.n_constrained
     assert abs(t.n_constrained - 738) <= 0.1 * 738  # exactly 738
-    assert abs(n_free - 19545) <= 0.2 * 19545  # measured 19613
+    assert abs(n_free - 19545) <= 0.2 * 19545  # measured 19525
     assert t.n_constrained == 738
     assert check_oriented_manifold(t.F, len(t.V0)) == 2
     assert t.fallback == ()
@@ -234,7 +234,7 @@ def test_table_1_sphere_sizes():
     E = np.unique(np.sort(directed_edges(t.F), axis=1), axis=0)
     free = (E >= t.n_constrained).all(1)
     mean_edge = np.linalg.norm(t.V0[E[free, 0]] - t.V0[E[free, 1]], axis=1).mean()
-    assert mean_edge == pytest.approx(TABLE1_SPACING, rel=0.05)  # measured 1.004 h
+    assert mean_edge == pytest.approx(TABLE1_SPACING, rel=0.05)  # measured 1.005 h
 
 
 def test_face_count_from_euler(disc):
