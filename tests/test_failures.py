@@ -1,12 +1,12 @@
 """Every failure mode through the command line: status 2, one line ``error: ...`` that says what
 and where, no traceback, and no output file.
 
-Each row of ``FAILURES`` is one broken input; the same input through the API raises the listed
-:mod:`curvejax.errors` class. Two failures cannot be reached from the command line and are
-tested through the API below: a system without constraints (every network has its curve
-vertices) and, in the default run, CG that does not converge (a real case that runs long is
-marked slow).
-"""
+Each row of ``FAILURES`` is one broken input (the malformed files are test_io's); the same input
+through the API raises the listed :mod:`curvejax.errors` class. CG that does not converge is
+reached through the command line by a real case that takes 20 s (marked slow; the default run
+has tests/test_solvers.py::test_cg_not_converged_raises at the API level). A system without
+constraints cannot be reached from the command line (every network constrains its curve
+vertices) and is tested through surface_mesh."""
 
 import re
 from dataclasses import dataclass
@@ -15,7 +15,7 @@ from typing import Callable
 import numpy as np
 import pytest
 from test_cycles import bridged_squares, circle_net, lens
-from test_io import LINES, VALID, edit
+from test_io import MALFORMED, edit
 from test_tessellate import band_with_close_nodes
 
 import curvejax
@@ -42,43 +42,24 @@ def tagged_interior(lilium) -> CurveNetwork:
 
 @dataclass
 class Failure:
-    """``make(fixture)`` gives the input: text, bytes, a network, or None for no file;
-    ``phrase`` must follow ``error: `` (after ``{path}`` when it contains it)."""
+    """``make(fixture)`` gives the input: text, bytes, a network, "folder", or None for no file.
+    The error line is ``error: `` then ``start`` (``{path}`` standing for the input's path), and
+    holds ``contains``."""
 
     id: str
     make: Callable
     error: type
-    phrase: str
+    start: str
     args: tuple = ()
+    contains: str = ""
 
 
 FAILURES = [
-    # -- files
+    # -- files: test_io's malformed files, and two more
     Failure("missing", lambda get: None, FormatError, "{path}: no such file; check the path"),
     Failure("folder", lambda get: "folder", FormatError, "{path}: this is a folder, not a file"),
-    Failure("empty", lambda get: "", FormatError, "{path}, line 1: the file is empty"),
-    Failure("nul-bytes", lambda get: edit(3, "\0\1\2").encode(), FormatError,
-            "{path}, line 3: this is not a text file (it holds NUL bytes)"),
-    Failure("not-utf8", lambda get: edit(4, " 1 1 0 \xff 0 1").encode("latin-1"), FormatError,
-            "{path}, line 4: this is not UTF-8 text"),
-    Failure("non-numeric", lambda get: edit(3, " 1 0 zero  0 0 1"), FormatError,
-            "{path}, line 3: 'zero' (field 3) is not a number; fix it"),
-    Failure("short-row", lambda get: edit(4, " 1 1 0  0 0"), FormatError,
-            "{path}, line 4: a point row has six numbers (x y z nx ny nz) but this one has 5"),
-    Failure("non-integer-index", lambda get: edit(11, " 0 4.5 2"), FormatError,
-            "{path}, line 11: '4.5' (field 2) is not a point index"),
-    Failure("point-count-too-large", lambda get: edit(1, "7"), FormatError,
-            "{path}, line 7: found only 5 point rows where line 1 announces 7"),
-    Failure("point-count-too-small", lambda get: edit(1, "4"), FormatError,
-            "{path}, line 6: expected the number of curves (one integer) but found a row of six"),
-    Failure("curve-count-too-large", lambda get: edit(7, "3"), FormatError,
-            "{path}, line 11: the file ends after 2 of the 3 curves announced on line 7"),
-    Failure("truncated-in-points", lambda get: "\n".join(LINES[:4]), FormatError,
-            "{path}, line 4: the file ends after 3 of the 5 point rows announced on line 1"),
-    Failure("truncated-in-curves", lambda get: "\n".join(LINES[:9]), FormatError,
-            "{path}, line 9: the file ends after 1 of the 2 curves announced on line 7"),
-    Failure("trailing-data", lambda get: VALID + "0\n 1 3\n", FormatError,
-            "{path}, line 12: unexpected data from line 12 on, after the last of the 2 curves"),
+    *(Failure(name, lambda get, c=content: c, FormatError, f"{{path}}, line {line}: ", contains=phrase)
+      for name, content, line, phrase in MALFORMED),
     # -- values
     Failure("nan-position", lambda get: edit(3, " 1 0 nan  0 0 1"), NetworkError,
             "{path}, line 3: point 1 has a position that is not finite"),
@@ -162,7 +143,8 @@ def test_failure_is_one_error_line_status_2_and_no_output(tmp_path, capsys, requ
     status, err = run_cli(["surface", path, "-o", str(out), *failure.args], tmp_path, capsys)
     assert status == 2
     assert len(err) == 1, err
-    assert err[0].startswith("error: " + failure.phrase.format(path=path)), err[0]
+    assert err[0].startswith("error: " + failure.start.format(path=path)), err[0]
+    assert failure.contains in err[0]
     # The same input through the API raises the listed class.
     spacing = float(failure.args[1]) if failure.args else None
     with pytest.raises(failure.error):

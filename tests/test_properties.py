@@ -23,6 +23,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
 
 import curvejax
 from curvejax import examples
@@ -43,26 +44,29 @@ def fuzz_settings(examples_: int, deadline_ms: int):
 
 # -- mutated and truncated files -------------------------------------------------------------
 
-#: Replacement tokens: numbers of every kind, counts, indices, and garbage.
+#: Replacement tokens that still read: indices, counts and coordinates near and far.
+NUMBERS = st.one_of(st.integers(-3, 450).map(str), st.floats(-1e3, 1e3).map(repr))
+#: Replacement tokens: numbers of every kind, and garbage.
 TOKENS = st.one_of(
     st.sampled_from(["0", "1", "2", "-1", "+3", "0.5", "nan", "-inf", "inf", "1e308", "-1e308",
                      "1e-320", "99999999999999999999", "x", "1,5", "0x10", "", "\u00e9", "\0"]),
-    st.integers(-3, 450).map(str),
+    NUMBERS,
     st.floats(allow_nan=True, allow_infinity=True).map(repr),
 )
 
 
 @st.composite
 def mutations(draw, text: str) -> bytes:
-    """``text`` with one to three random edits of its lines and tokens, or cut short."""
+    """``text`` with one to three random edits of its lines and tokens, a quarter of them cut
+    short anywhere, a tenth with random bytes inserted."""
     lines = [line.split() for line in text.split("\n")]
     for _ in range(draw(st.integers(1, 3))):
         i = draw(st.integers(0, len(lines) - 1))
-        kind = draw(st.sampled_from(["token", "token", "token", "drop-token", "add-token",
-                                     "drop-line", "copy-line", "swap-lines", "count"]))
+        kind = draw(st.sampled_from(["number", "number", "token", "token", "drop-token",
+                                     "add-token", "drop-line", "copy-line", "swap-lines", "count"]))
         row = lines[i]
-        if kind == "token" and row:
-            row[draw(st.integers(0, len(row) - 1))] = draw(TOKENS)
+        if kind in ("number", "token") and row:
+            row[draw(st.integers(0, len(row) - 1))] = draw(NUMBERS if kind == "number" else TOKENS)
         elif kind == "drop-token" and row:
             del row[draw(st.integers(0, len(row) - 1))]
         elif kind == "add-token":
@@ -82,7 +86,7 @@ def mutations(draw, text: str) -> bytes:
         if not lines:
             lines = [[]]
     data = "\n".join(" ".join(r) for r in lines).encode("utf-8", "surrogatepass")
-    if draw(st.booleans()):
+    if draw(st.integers(0, 3)) == 0:
         data = data[: draw(st.integers(0, len(data)))]  # truncated anywhere
     if draw(st.integers(0, 9)) == 0:
         at = draw(st.integers(0, len(data)))
@@ -124,14 +128,6 @@ def test_mutated_files_raise_only_curvejax_errors(tmp_path_factory, valid_texts,
 # -- rigid motions and scaling ---------------------------------------------------------------
 
 
-def rotation(q) -> np.ndarray:
-    """The rotation of the (non-zero) quaternion ``q (4,)``."""
-    w, x, y, z = np.asarray(q) / np.linalg.norm(q)
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
-
-
 QUATERNIONS = st.lists(st.floats(-1, 1), min_size=4, max_size=4).filter(
     lambda q: np.linalg.norm(q) > 0.1)
 
@@ -150,7 +146,7 @@ def lilium_surfaces(lilium):
 def test_surface_moves_and_scales_with_the_input(lilium, lilium_surfaces, soft_weight, q, t, k):
     surfaces, h = lilium_surfaces
     a = surfaces[soft_weight]
-    R = rotation(q)
+    R = Rotation.from_quat(q).as_matrix()  # normalises q
     moved = CurveNetwork(k * lilium.points @ R.T + t, lilium.normals @ R.T, lilium.curves)
     b = curvejax.surface(moved, spacing=k * h, soft_weight=soft_weight)
     np.testing.assert_array_equal(b.faces, a.faces)  # the same triangulation
