@@ -15,11 +15,12 @@ import jax.numpy as jnp
 import numpy as np
 import scipy.sparse as sp
 from jax.experimental import sparse as jsparse
+from scipy.sparse.csgraph import connected_components
 
 from .baselines import BASELINES, HOST_BASELINES, baseline_matrices, laplacian_and_areas, method4
 from .curvature import CURVATURES, curvature_targets, mean_curvature_vectors, normalize
 from .cycles import Cycles, find_cycles
-from .errors import OptionError, SolveError
+from .errors import NetworkError, OptionError, SolveError
 from .network import CurveNetwork
 from .operators import LaplacianPattern, cotangent_laplacian, from_scipy, to_scipy, voronoi_areas
 from .propagate import biharmonic_matrix, propagate, propagate_normals, split
@@ -42,18 +43,25 @@ class Discretization:
 
 def discretize(net: CurveNetwork, spacing: float | None = None) -> Discretization:
     """Resample ``net`` at ``spacing`` (default: its median sample spacing), find its cycles and
-    tessellate them (Sections 3.2, 3.3)."""
+    tessellate them (Sections 3.2, 3.3).
+
+    The stages' :class:`NetworkError` name input points and curves; they leave here naming the
+    network's file and line too (:meth:`CurveNetwork.locate`).
+    """
     h = net.median_spacing() if spacing is None else spacing
     timings = {}
-    t = time.perf_counter()
-    rs = resample(net, h)
-    timings["resample"] = time.perf_counter() - t
-    t = time.perf_counter()
-    cyc = find_cycles(rs)
-    timings["cycles"] = time.perf_counter() - t
-    t = time.perf_counter()
-    tess = tessellate(rs, cyc)
-    timings["tessellate"] = time.perf_counter() - t
+    try:
+        t = time.perf_counter()
+        rs = resample(net, h)
+        timings["resample"] = time.perf_counter() - t
+        t = time.perf_counter()
+        cyc = find_cycles(rs)
+        timings["cycles"] = time.perf_counter() - t
+        t = time.perf_counter()
+        tess = tessellate(rs, cyc)
+        timings["tessellate"] = time.perf_counter() - t
+    except NetworkError as e:
+        raise net.locate(e) from None
     return Discretization(net, rs, cyc, tess, timings)
 
 
@@ -191,8 +199,10 @@ def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
     else:
         L2, M2, Q2_ff, Q2_fc, sys2 = L1, M1, Q1_ff, Q1_fc, sys1
 
+    # Each connected component is surfaced as it would be alone: scales are per component.
+    components = _components(problem.F, n)
     if method == "ours":
-        Q, G = energy_matrices(L2, M2, energy)
+        Q, G = energy_matrices(L2, M2, energy, components)
         # with area weights and hard constraints the final matrix is the propagation matrix
         same = sys2 if energy == "area" and soft_weight is None else None
     else:
@@ -203,7 +213,8 @@ def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
         k, w = c, None
     else:
         k = problem.n_hard
-        w = soft_weights(problem.X_c, problem.constraint_edges, k, soft_weight, float(jnp.sum(A_star)))
+        area = np.bincount(components, np.asarray(A_star))[components[:c]]
+        w = soft_weights(problem.X_c, problem.constraint_edges, k, soft_weight, area)
     es = energy_system(Q, G, problem.X_c, k, w, make if same is None else (lambda A: same))
     clock("factorize")
     model = Model(from_scipy(problem.S), X_c, V_star, A_star, jnp.asarray(open_boundary(problem.F, n)), F, sys2, from_scipy(Q2_fc), es,
@@ -218,6 +229,13 @@ def open_boundary(F: np.ndarray, n: int) -> np.ndarray:
     rim = np.zeros(n, dtype=bool)
     rim[edges[count == 1].ravel()] = True
     return rim
+
+
+def _components(F: np.ndarray, n: int) -> np.ndarray:
+    """``(n,)`` the connected component of each vertex of the mesh ``F (m,3)``."""
+    E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]]])
+    A = sp.coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(n, n))
+    return connected_components(A, directed=False)[1]
 
 
 def _check_option(name, value, allowed):
