@@ -15,10 +15,12 @@ import jax.numpy as jnp
 import numpy as np
 import scipy.sparse as sp
 from jax.experimental import sparse as jsparse
+from scipy.sparse.csgraph import connected_components
 
-from .curvature import CURVATURES, mean_curvature_vectors, normalize, scalar_curvature
+from .baselines import BASELINES, HOST_BASELINES, baseline_matrices, laplacian_and_areas, method4
+from .curvature import CURVATURES, curvature_targets, mean_curvature_vectors, normalize
 from .cycles import Cycles, find_cycles
-from .errors import OptionError, SolveError
+from .errors import NetworkError, OptionError, SolveError
 from .network import CurveNetwork
 from .operators import LaplacianPattern, cotangent_laplacian, from_scipy, to_scipy, voronoi_areas
 from .propagate import biharmonic_matrix, propagate, propagate_normals, split
@@ -41,24 +43,31 @@ class Discretization:
 
 def discretize(net: CurveNetwork, spacing: float | None = None) -> Discretization:
     """Resample ``net`` at ``spacing`` (default: its median sample spacing), find its cycles and
-    tessellate them (Sections 3.2, 3.3)."""
+    tessellate them (Sections 3.2, 3.3).
+
+    The stages' :class:`NetworkError` name input points and curves; they leave here naming the
+    network's file and line too (:meth:`CurveNetwork.locate`).
+    """
     h = net.median_spacing() if spacing is None else spacing
     timings = {}
-    t = time.perf_counter()
-    rs = resample(net, h)
-    timings["resample"] = time.perf_counter() - t
-    t = time.perf_counter()
-    cyc = find_cycles(rs)
-    timings["cycles"] = time.perf_counter() - t
-    t = time.perf_counter()
-    tess = tessellate(rs, cyc)
-    timings["tessellate"] = time.perf_counter() - t
+    try:
+        t = time.perf_counter()
+        rs = resample(net, h)
+        timings["resample"] = time.perf_counter() - t
+        t = time.perf_counter()
+        cyc = find_cycles(rs)
+        timings["cycles"] = time.perf_counter() - t
+        t = time.perf_counter()
+        tess = tessellate(rs, cyc)
+        timings["tessellate"] = time.perf_counter() - t
+    except NetworkError as e:
+        raise net.locate(e) from None
     return Discretization(net, rs, cyc, tess, timings)
 
 
 # -- the continuous part --------------------------------------------------------------------
 
-METHODS = ("ours", "biharmonic")
+METHODS = ("ours",) + BASELINES
 LAPLACIANS = ("initial", "planar")
 
 
@@ -69,13 +78,15 @@ class Model:
 
     ``S (c,P)`` resamples input normals onto the ``c`` curve vertices at positions
     ``X_c (c,3)``; ``V_star (n,3)`` the propagated positions; ``A_star (n,)`` their Voronoi
-    areas; ``normals``/``normal_B`` the propagation system of ``N*``; ``energy`` the final solve.
+    areas; ``rim (n,)`` marks the vertices on the mesh's open boundary; ``normals``/``normal_B``
+    the propagation system of ``N*``; ``energy`` the final solve.
     """
 
     S: jsparse.BCOO
     X_c: jax.Array
     V_star: jax.Array
     A_star: jax.Array
+    rim: jax.Array
     F: jax.Array
     normals: SPDSystem
     normal_B: jsparse.BCOO
@@ -93,25 +104,24 @@ def propagated_normals(model: Model, normals_in: jax.Array) -> jax.Array:
 
 @jax.jit
 def curvature_target(model: Model, N_star: jax.Array) -> jax.Array:
-    """``h (n,)``, the scalar mean curvature of formula (1) on ``V*`` with normals ``N*``."""
+    """``H (n,3)``: the mean curvature vectors of formula (1) on ``V*`` with normals ``N*`` that
+    energy (2) aims for (``curvature.curvature_targets``)."""
     n = model.V_star.shape[0]
     hvec = mean_curvature_vectors(model.V_star, N_star, model.F, model.A_star, n)
-    return scalar_curvature(hvec, N_star, model.curvature)
+    return curvature_targets(hvec, N_star, model.curvature, model.rim)
 
 
 @jax.jit
-def optimal_vertices(model: Model, N_star: jax.Array, h: jax.Array) -> jax.Array:
-    """``V (n,3)`` minimising energy (2) under the constraints (3) for ``N*`` and ``h``."""
-    if model.method == "biharmonic":
-        return model.V_star
-    return solve_positions(model.energy, model.X_c, h[:, None] * N_star)
+def optimal_vertices(model: Model, H: jax.Array) -> jax.Array:
+    """``V (n,3)`` minimising energy (2) under the constraints (3) for the target ``H (n,3)``
+    (or solving the baseline ``model.method``, see ``baselines.py``)."""
+    return solve_positions(model.energy, model.X_c, H)
 
 
 @jax.jit
 def vertices_from_normals(model: Model, normals_in: jax.Array) -> jax.Array:
     """The whole continuous pipeline: input normals ``(P,3)`` -> output vertices ``(n,3)``."""
-    N_star = propagated_normals(model, normals_in)
-    return optimal_vertices(model, N_star, curvature_target(model, N_star))
+    return optimal_vertices(model, curvature_target(model, propagated_normals(model, normals_in)))
 
 
 @dataclass(frozen=True)
@@ -153,6 +163,8 @@ def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
     _check_option("laplacian", laplacian, LAPLACIANS)
     _check_option("curvature", curvature, CURVATURES)
     _check_option("energy", energy, ENERGIES)
+    if method != "ours" and soft_weight is not None:
+        raise OptionError(f"soft constraints (soft_weight) apply to method 'ours' only, not {method!r}")
     backend = default_backend() if solver == "auto" else solver
     _check_option("solver", backend, BACKENDS + ("auto",))
     keep: list = []
@@ -187,18 +199,45 @@ def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
     else:
         L2, M2, Q2_ff, Q2_fc, sys2 = L1, M1, Q1_ff, Q1_fc, sys1
 
-    Q, G, d = energy_matrices(L2, M2, energy)
+    # Each connected component is surfaced as it would be alone: scales are per component.
+    components = _components(problem.F, n)
+    if method == "ours":
+        Q, G, d = energy_matrices(L2, M2, energy, components)
+        factors = (L2, d)  # Q = L2 diag(d) L2, for cg's preconditioner
+        # with area weights and hard constraints the final matrix is the propagation matrix
+        same = sys2 if energy == "area" and soft_weight is None else None
+    else:
+        # the baselines take the first (planar) weights, like V*, which "biharmonic" then is
+        Q, G = baseline_matrices(method, L1, M1)
+        factors = (L1, 1.0 / M1) if method == "biharmonic" else None
+        same = sys1 if method in ("biharmonic",) + HOST_BASELINES else None
     if soft_weight is None:
         k, w = c, None
     else:
         k = problem.n_hard
-        w = soft_weights(problem.X_c, problem.constraint_edges, k, soft_weight, float(jnp.sum(A_star)))
-    reuse = energy == "area" and w is None  # then the final matrix is the propagation matrix
-    es = energy_system(Q, G, problem.X_c, k, w, (lambda A, f: sys2) if reuse else make, (L2, d))
+        area = np.bincount(components, np.asarray(A_star))[components[:c]]
+        w = soft_weights(problem.X_c, problem.constraint_edges, k, soft_weight, area)
+    es = energy_system(Q, G, problem.X_c, k, w, make if same is None else (lambda A, f: same), factors)
     clock("factorize")
-    model = Model(from_scipy(problem.S), X_c, V_star, A_star, F, sys2, from_scipy(Q2_fc), es,
+    model = Model(from_scipy(problem.S), X_c, V_star, A_star, jnp.asarray(open_boundary(problem.F, n)), F, sys2, from_scipy(Q2_fc), es,
                   curvature, method)
     return model, keep, timings
+
+
+def open_boundary(F: np.ndarray, n: int) -> np.ndarray:
+    """``(n,)`` bool: the vertices on an edge that only one face of ``F (m,3)`` uses."""
+    E = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), 1)
+    edges, count = np.unique(E, axis=0, return_counts=True)
+    rim = np.zeros(n, dtype=bool)
+    rim[edges[count == 1].ravel()] = True
+    return rim
+
+
+def _components(F: np.ndarray, n: int) -> np.ndarray:
+    """``(n,)`` the connected component of each vertex of the mesh ``F (m,3)``."""
+    E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]]])
+    A = sp.coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(n, n))
+    return connected_components(A, directed=False)[1]
 
 
 def _check_option(name, value, allowed):
@@ -264,12 +303,15 @@ def surface(net: CurveNetwork, spacing: float | None = None, method: str = "ours
     """Surface the curve network ``net`` (the paper's whole pipeline, Section 3.1).
 
     ``spacing``: resampling distance (default: the median input sample spacing). ``method``:
-    ``"ours"`` (energy (2)) or ``"biharmonic"`` (``V*`` itself). ``solver``: ``"direct"``,
-    ``"cg"`` or ``"auto"``. ``soft_weight``: None for hard constraints, else the dimensionless
-    weight of Section 4.5's soft constraints (see ``solve.py``). ``laplacian``: cotangent weights
-    from the propagated positions ``V*`` (``"initial"``) or the per-patch planar triangulations
-    (``"planar"``, the paper's). ``curvature``: ``"signed"`` or ``"norm"`` (``curvature.py``).
-    ``energy``: ``"area"`` or ``"uniform"`` (``solve.py``).
+    ``"ours"`` (energy (2)), or a baseline of Section 4.2 on the same mesh and constraints
+    (``baselines.py``): ``"biharmonic"`` (``V*`` itself), ``"triharmonic"``, ``"method4"``
+    (equation (4), k = 2). ``solver``: ``"direct"``, ``"cg"`` or ``"auto"``. ``soft_weight``:
+    None for hard constraints, else the dimensionless weight of Section 4.5's soft constraints
+    (see ``solve.py``; ours only). ``laplacian``: cotangent weights of ours from the propagated
+    positions ``V*`` (``"initial"``) or the per-patch planar triangulations (``"planar"``, the
+    paper's; the baselines always take these, as ``V*`` does). ``curvature``: ``"signed"`` or
+    ``"norm"`` (``curvature.py``; method4's ``b1`` too). ``energy``: ``"area"`` or ``"uniform"``
+    (``solve.py``; ours only).
     """
     options = dict(method=method, solver=solver, soft_weight=soft_weight, laplacian=laplacian,
                    curvature=curvature, energy=energy)
@@ -324,20 +366,31 @@ def surface_mesh(V0: np.ndarray, F: np.ndarray, b: np.ndarray, positions: np.nda
 def _solve(problem: Problem, normals_in: np.ndarray, options: dict):
     """Build the model and run the continuous stages once: ``(V, N*, V*, h, timings)``."""
     model, keep, timings = build_model(problem, **options)
+    out = _evaluate(model, normals_in, timings, problem)
+    del keep
+    return out
+
+
+def _evaluate(model: Model, normals_in, timings: dict, problem: Problem | None = None):
+    """Run the continuous stages of ``model`` once, checked: ``(V, N*, V*, h, timings)``;
+    the host-side baselines (method4) also need the ``problem``."""
     clock = _Clock(timings)
     N_star = clock("normals", propagated_normals(model, jnp.asarray(normals_in)))
-    h = clock("curvature", curvature_target(model, N_star))
-    V = clock("solve", optimal_vertices(model, N_star, h))
-    _check_final(model, N_star, h, V)
-    del keep
+    H = clock("curvature", curvature_target(model, N_star))
+    if model.method in HOST_BASELINES:
+        c = len(problem.X_c)
+        L, M = laplacian_and_areas(problem.corners, problem.F, problem.n)
+        V = clock("solve", method4(L, M, problem.F, problem.X_c, -np.asarray(H[:c])))
+    else:
+        V = clock("solve", optimal_vertices(model, H))
+        _check_final(model, H, V)
+    h = jnp.sum(H * N_star, -1)
     return np.asarray(V), np.asarray(N_star), np.asarray(model.V_star), np.asarray(h), timings
 
 
-def _check_final(model: Model, N_star, h, V):
-    if model.method == "biharmonic":
-        return
+def _check_final(model: Model, H, V):
     es = model.energy
-    b = es.rhs0 - es.B @ model.X_c[: es.k] - es.G @ (h[:, None] * N_star)
+    b = es.rhs0 - es.B @ model.X_c[: es.k] - es.G @ H
     check_converged(es.system, V[es.k:], b, "final")
     if not np.isfinite(np.asarray(V)).all():
         raise SolveError("the surface has non-finite vertices; the mesh may have degenerate triangles")
@@ -348,14 +401,24 @@ class NormalsToVertices:
 
     A pure JAX function of the input normals for a fixed network topology (all discrete work
     and factorisations done once); it holds its model and factors. Attributes: ``model``,
-    ``discretization``.
+    ``discretization``, ``options``.
     """
 
-    def __init__(self, model: Model, keep: list, disc: Discretization):
-        self.model, self._keep, self.discretization = model, keep, disc
+    def __init__(self, model: Model, keep: list, disc: Discretization, options: dict):
+        self.model, self._keep, self.discretization, self.options = model, keep, disc, options
 
     def __call__(self, normals: jax.Array) -> jax.Array:
         return vertices_from_normals(self.model, normals)
+
+    def surface(self, normals, timings: dict | None = None) -> Surface:
+        """The :class:`Surface` of the input normals ``normals (P,3)``, as :func:`surface`
+        would make it for this network with these normals, from this map's factors; the
+        stages' seconds are added to ``timings``."""
+        disc = self.discretization
+        tess = disc.tessellation
+        V, N_star, V_star, h, timings = _evaluate(self.model, jnp.asarray(normals), dict(timings or {}))
+        return Surface(V, tess.F, tess.constrained, N_star, V_star, h, timings, self.options,
+                       tess.fallback, disc.resampling.spacing)
 
 
 def normals_to_vertices(net: CurveNetwork, spacing: float | None = None, **options):
@@ -364,9 +427,13 @@ def normals_to_vertices(net: CurveNetwork, spacing: float | None = None, **optio
 
     Options as for :func:`surface`.
     """
+    options = {**DEFAULTS, **options}
+    if options["method"] in HOST_BASELINES:
+        raise OptionError(f"method {options['method']!r} is solved with SciPy outside JAX and has no "
+                          "differentiable map; use surface() for it")
     disc = discretize(net, spacing)
-    model, keep, _ = build_model(Problem.of(disc), **{**DEFAULTS, **options})
-    return NormalsToVertices(model, keep, disc), jnp.asarray(net.normals)
+    model, keep, _ = build_model(Problem.of(disc), **options)
+    return NormalsToVertices(model, keep, disc, options), jnp.asarray(net.normals)
 
 
 #: The default options of :func:`surface` (and of the CLI), read off its signature.

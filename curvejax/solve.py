@@ -10,12 +10,16 @@ constraints.
   the mean vertex area, a constant that does not move the minimiser but keeps ``soft_weight``
   comparable between the two); matrix ``abar L M^-2 L``.
 
+A mesh of several connected components is surfaced as each component on its own would be:
+``abar`` and ``S`` below are taken per component.
+
 **Constraints.** Hard constraints are eliminated: the unknowns ``U`` are the free vertices.
 With ``soft_weight = w`` (Section 4.5) the curve vertices other than the nodes join the
 unknowns and the energy gains ``(w / S^1.5) sum_s l_s |v_s - v*_s|^2``: ``l_s`` the curve
 length a vertex stands for (half its two curve edges) and ``S`` the area of the propagated
-surface ``V*``, so that ``w`` is dimensionless, independent of the resolution, and the result
-moves and scales with the input (a bounding box would not turn with it). The nodes stay hard: they are where several curves agree.
+surface ``V*`` (its component's), so that ``w`` is dimensionless, independent of the
+resolution, and the result moves and scales with the input (a bounding box would not turn
+with it). The nodes stay hard: they are where several curves agree.
 
 Setting the gradient to zero on ``U`` (known vertices ``K`` first in the vertex order):
 
@@ -55,13 +59,16 @@ class EnergySystem:
     k: int = field(metadata=dict(static=True))
 
 
-def energy_matrices(L: sp.spmatrix, M: np.ndarray, energy: str):
-    """``(Q (n,n), G (n,n), d (n,))`` of the energy (see the module docstring); ``Q = L diag(d) L``."""
+def energy_matrices(L: sp.spmatrix, M: np.ndarray, energy: str, components: np.ndarray | None = None):
+    """``(Q (n,n), G (n,n), d (n,))`` of the energy (see the module docstring), ``Q = L diag(d) L``;
+    ``components (n,)`` labels the mesh's connected components (None: one)."""
     L = sp.csr_matrix(L)
     if energy == "area":
         d = 1.0 / M
     elif energy == "uniform":
-        d = float(np.mean(M)) / M**2
+        labels = np.zeros(len(M), np.int64) if components is None else components
+        # abar is constant on each component, where L is a block: Q stays symmetric.
+        d = (np.bincount(labels, M) / np.bincount(labels))[labels] / M**2
     else:
         raise OptionError(f"unknown energy {energy!r}; choose one of {ENERGIES}")
     G = sp.csr_matrix(L @ sp.diags(d * M))  # L for the area energy, abar L M^-1 for uniform
@@ -69,10 +76,11 @@ def energy_matrices(L: sp.spmatrix, M: np.ndarray, energy: str):
 
 
 def soft_weights(X_c: np.ndarray, curve_edges: np.ndarray, k: int, soft_weight: float,
-                 area: float) -> np.ndarray:
+                 area: float | np.ndarray) -> np.ndarray:
     """``w' l (c,)``: the soft penalty of each curve vertex (0 for the ``k`` hard nodes).
 
-    ``curve_edges (e,2)`` are the edges along the resampled curves between vertices of ``X_c``.
+    ``curve_edges (e,2)`` are the edges along the resampled curves between vertices of ``X_c``;
+    ``area``: the area ``S`` of ``V*``, or ``(c,)`` that of each curve vertex's component.
     """
     if not (np.isfinite(soft_weight) and soft_weight > 0):
         raise OptionError(f"soft_weight must be a positive number (or None for hard constraints); "
@@ -91,7 +99,7 @@ def energy_system(Q: sp.spmatrix, G: sp.spmatrix, X_c: np.ndarray, k: int, w: np
 
     ``w (c,)``: soft penalties of the curve vertices (None for hard constraints, ``k = c``).
     ``make_system(A, factors)`` prepares the SciPy matrix ``A`` for solving (see ``solvers``);
-    ``factors = (L, d)`` with ``Q = L diag(d) L`` (the preconditioner of ``cg``).
+    ``factors = (L, d)`` with ``Q = L diag(d) L`` (the preconditioner of ``cg``; None: Jacobi).
     """
     Q = sp.csr_matrix(Q)
     n = Q.shape[0]
@@ -102,8 +110,10 @@ def energy_system(Q: sp.spmatrix, G: sp.spmatrix, X_c: np.ndarray, k: int, w: np
         pad[: len(w) - k] = w[k:]
         A = A + sp.diags(pad)
         rhs0[: len(w) - k] = w[k:, None] * X_c[k:]
-    L, d = factors
-    system = make_system(sp.csr_matrix(A), (-sp.csr_matrix(L)[k:, k:], d[k:]))
+    if factors is not None:
+        L, d = factors
+        factors = (-sp.csr_matrix(L)[k:, k:], d[k:])
+    system = make_system(sp.csr_matrix(A), factors)
     return EnergySystem(system, from_scipy(Q[k:, :k]), from_scipy(G[k:]), jnp.asarray(rhs0), k)
 
 

@@ -28,9 +28,10 @@ from .multigrid import Multigrid, multigrid, vcycle
 
 BACKENDS = ("direct", "cg")
 #: CG stops when every residual entry is below this times the largest right-hand side entry;
-#: measured on a sphere network (5k unknowns, multilevel preconditioner): 103 iterations and
-#: a solution within 8e-12 (relative) of the direct solver's.
-CG_TOL = 1e-10
+#: measured on a sphere network (5k unknowns, multilevel preconditioner): 123 iterations and a
+#: solution within 3e-12 (relative) of the direct solver's (1e-10: 103 iterations, 8e-12, but
+#: central differences of a loss through it then drift by 2e-4).
+CG_TOL = 1e-12
 #: CG's iteration limit with the multilevel preconditioner (it needs about a hundred); with
 #: Jacobi the limit is ten times the number of unknowns.
 CG_MAX_STEPS_MG = 2000
