@@ -227,9 +227,10 @@ def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
 def open_boundary(F: np.ndarray, n: int) -> np.ndarray:
     """``(n,)`` bool: the vertices on an edge that only one face of ``F (m,3)`` uses."""
     E = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), 1)
-    edges, count = np.unique(E, axis=0, return_counts=True)
+    key, count = np.unique(E[:, 0] * n + E[:, 1], return_counts=True)  # 1-D: fast to sort
     rim = np.zeros(n, dtype=bool)
-    rim[edges[count == 1].ravel()] = True
+    once = key[count == 1]
+    rim[once // n] = rim[once % n] = True
     return rim
 
 

@@ -65,3 +65,41 @@ def test_cg_not_converged_raises(biharmonic_block):
     x = solve(s, b)
     with pytest.raises(SolveError, match="did not converge.*5 iterations"):
         check_converged(s, x, b, "test")
+
+
+@pytest.mark.parametrize("factorizer", ["pardiso", "cholespy"])
+def test_factorizers_solve_to_rounding(biharmonic_block, factorizer):
+    from curvejax.solvers import direct
+
+    if factorizer == "pardiso" and direct.pypardiso is None:
+        pytest.skip("pypardiso (MKL) is not available on this platform")
+    f = direct.CholeskyFactor(biharmonic_block, factorizer)
+    B = np.random.default_rng(5).standard_normal((biharmonic_block.shape[0], 3))
+    X = f.solve(B)
+    assert np.abs(biharmonic_block @ X - B).max() <= 1e-10 * np.abs(B).max()
+    del f
+    if factorizer == "pardiso":  # a freed factor's PARDISO instance serves the next one
+        assert direct._PARDISO_POOL
+        g = direct.CholeskyFactor(biharmonic_block, factorizer)
+        np.testing.assert_allclose(g.solve(B), X, rtol=0, atol=1e-12 * np.abs(X).max())
+
+
+def test_multigrid_preconditioner_cuts_cg_iterations():
+    import curvejax
+    from curvejax import examples
+    from curvejax.pipeline import Problem, build_model
+    from curvejax.solvers import cg_iterations
+
+    net = examples.sphere(spacing=0.08)
+    model, keep, _ = build_model(Problem.of(curvejax.discretize(net)), solver="cg")
+    mg = model.energy.system  # the multilevel preconditioner, A = L M^-1 L
+    jacobi = spd_system(to_scipy(mg.A), "cg", keep)
+    b = jnp.asarray(np.random.default_rng(6).standard_normal((mg.A.shape[0], 3)))
+    xj, nj = cg_iterations(jacobi, b)
+    xm, nm = cg_iterations(mg, b)
+    # measured on these 1580 unknowns: 627 (Jacobi) against 71 iterations (multilevel); warm 56
+    assert int(nm) * 8 < int(nj)
+    assert jnp.linalg.norm(xm - xj) <= 1e-8 * jnp.linalg.norm(xj)
+    # a warm start from the solution of a nearby right-hand side needs fewer
+    _, warm = cg_iterations(mg, 1.001 * b, xm)
+    assert int(warm) < int(nm)

@@ -125,7 +125,14 @@ def relative_residual(system: SPDSystem, x: jax.Array, b: jax.Array) -> float:
 
 
 def check_converged(system: SPDSystem, x, b, what: str, bound: float = 1e-6) -> float:
-    """Raise :class:`SolveError` when the solve of ``what`` left a residual above ``bound``."""
+    """Raise :class:`SolveError` when the solve of ``what`` left a residual above ``bound``
+    (CG), or a non-finite solution (both back ends: a Cholesky back-substitution is exact to
+    rounding, so its residual is not worth a matvec)."""
+    if system.backend == "direct":
+        if not np.isfinite(np.asarray(x)).all():
+            raise SolveError(f"the {what} solve gave non-finite values; the matrix may be "
+                             "singular: check for degenerate triangles or patches")
+        return 0.0
     res = relative_residual(system, x, b)
     if not np.isfinite(res) or res > bound:
         hint = (f"CG stopped at its limit of {system.max_steps} iterations; use solver='direct', "
