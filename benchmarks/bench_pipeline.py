@@ -42,6 +42,10 @@ SHAPES = {
 }
 
 
+#: the cg path is timed up to this size only: on this CPU it takes minutes beyond.
+CG_MAX_VERTICES = 50_000
+
+
 def _median_time(f, runs):
     out, times = None, []
     for _ in range(runs):
@@ -80,7 +84,8 @@ def bench_one(shape: str, target: int, runs: int) -> dict:
                resolve=resolve, resolve_ratio=resolve / igl_time,
                gradient=gradient, gradient_per_resolve=gradient / resolve,
                stages=stages)
-    row.update(_cg_against_direct(net, runs))
+    if len(s.vertices) <= CG_MAX_VERTICES:
+        row.update(_cg_against_direct(net, runs))
     row["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     return row
 
@@ -114,8 +119,8 @@ def markdown(rows) -> str:
         lines.append(
             f"| {r['shape']} | {r['n_vertices']} | {r['n_constrained']} | {r['total']:.3f} "
             f"| {r['igl_harmonic']:.3f} | {r['ratio']:.2f} | {r['planar_ratio']:.2f} "
-            f"| {r['resolve_ratio']:.3f} | {r['gradient_per_resolve']:.2f} | {r['cg_fn']:.3f} "
-            f"| {r['direct_fn']:.3f} | {r['cg_iterations']} ({r['cg_warm_iterations']}) "
+            f"| {r['resolve_ratio']:.3f} | {r['gradient_per_resolve']:.2f} | {_get(r, 'cg_fn')} "
+            f"| {_get(r, 'direct_fn')} | {r.get('cg_iterations', '-')} ({r.get('cg_warm_iterations', '-')}) "
             f"| {r['peak_rss_mb']:.0f} |")
     stages = sorted({k for r in rows for k in r["stages"]}, key=list(rows[0]["stages"]).index)
     lines += ["", "Stages (s): | shape | vertices | " + " | ".join(stages) + " |",
@@ -124,6 +129,10 @@ def markdown(rows) -> str:
         lines.append(f"| {r['shape']} | {r['n_vertices']} | "
                      + " | ".join(f"{r['stages'].get(k, 0):.3f}" for k in stages) + " |")
     return "\n".join(lines) + "\n"
+
+
+def _get(row, key):
+    return f"{row[key]:.3f}" if key in row else "-"
 
 
 def plot(rows, path: Path):

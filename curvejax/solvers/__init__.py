@@ -63,12 +63,13 @@ class SPDSystem:
 
 
 def spd_system(A: sp.spmatrix, backend: str, keep: list, tol: float = CG_TOL,
-               max_steps: int | None = None, factors=None) -> SPDSystem:
+               max_steps: int | None = None, factors=None, factorizer: str | None = None) -> SPDSystem:
     """Prepare ``A`` (SciPy, SPD) for ``backend``; a direct factor is appended to ``keep``,
     which the caller must hold for as long as it solves.
 
     ``factors = (L, d)``, an SPD ``L (u,u)`` and ``d (u,)`` with ``A ~ L diag(d) L``, gives
-    ``cg`` its multilevel preconditioner; without it, ``cg`` uses Jacobi.
+    ``cg`` its multilevel preconditioner; without it, ``cg`` uses Jacobi. ``factorizer``: the
+    direct back end's (``direct.FACTORIZERS``; default ``direct.DEFAULT_FACTORIZER``).
     """
     if backend not in BACKENDS:
         raise OptionError(f"unknown solver {backend!r}; choose one of {BACKENDS} or 'auto'")
@@ -77,7 +78,7 @@ def spd_system(A: sp.spmatrix, backend: str, keep: list, tol: float = CG_TOL,
     A = sp.csr_matrix(A)
     handle, mg, d_inv = -1, None, 1.0 / A.diagonal()
     if backend == "direct":
-        factor = CholeskyFactor(A)
+        factor = CholeskyFactor(A, factorizer)
         keep.append(factor)
         handle = factor.handle
     elif factors is not None:
