@@ -153,8 +153,13 @@ class Problem:
 
 def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
                 soft_weight: float | None = None, laplacian: str = "initial",
-                curvature: str = "signed", energy: str = "area"):
+                curvature: str = "signed", energy: str = "area", resolves: bool = False):
     """Operators, propagation of ``V*``, factorisations and the final system for ``problem``.
+
+    ``resolves``: the model will solve many times (``normals_to_vertices``), so the direct
+    factors are made by cholespy, whose back-substitution is the fastest measured (3.7 ms for
+    three right-hand sides at 10k unknowns, PARDISO 5.4 ms); for a few solves (``surface``)
+    PARDISO's faster factorisation wins (0.089 s against 0.125 s; ``solvers/direct.py``).
 
     Returns ``(model, keep, timings)``: ``keep`` holds the host-side factors, which must stay
     alive while ``model`` is used.
@@ -168,7 +173,9 @@ def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
     backend = default_backend() if solver == "auto" else solver
     _check_option("solver", backend, BACKENDS + ("auto",))
     keep: list = []
-    make = lambda A: spd_system(A, backend, keep)  # noqa: E731
+    factorizer = "cholespy" if resolves else None
+    make = lambda A, factors: spd_system(A, backend, keep, factors=factors,  # noqa: E731
+                                         factorizer=factorizer)
     timings = {}
     c, n = len(problem.X_c), problem.n
     F = jnp.asarray(problem.F)
@@ -181,7 +188,7 @@ def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
     M1 = np.asarray(voronoi_areas(corners, F, n))
     Q1_ff, Q1_fc = split(biharmonic_matrix(L1, M1), c)
     clock("operators")
-    sys1 = make(Q1_ff)
+    sys1 = make(Q1_ff, (-L1[c:, c:], 1.0 / M1[c:]))
     clock("factorize")
     B1 = from_scipy(Q1_fc)
     V_star = propagate(sys1, B1, X_c)
@@ -194,7 +201,7 @@ def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
         M2 = np.asarray(A_star)
         Q2_ff, Q2_fc = split(biharmonic_matrix(L2, M2), c)
         clock("operators")
-        sys2 = make(Q2_ff)
+        sys2 = make(Q2_ff, (-L2[c:, c:], 1.0 / M2[c:]))
         clock("factorize")
     else:
         L2, M2, Q2_ff, Q2_fc, sys2 = L1, M1, Q1_ff, Q1_fc, sys1
@@ -202,12 +209,14 @@ def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
     # Each connected component is surfaced as it would be alone: scales are per component.
     components = _components(problem.F, n)
     if method == "ours":
-        Q, G = energy_matrices(L2, M2, energy, components)
+        Q, G, d = energy_matrices(L2, M2, energy, components)
+        factors = (L2, d)  # Q = L2 diag(d) L2, for cg's preconditioner
         # with area weights and hard constraints the final matrix is the propagation matrix
         same = sys2 if energy == "area" and soft_weight is None else None
     else:
         # the baselines take the first (planar) weights, like V*, which "biharmonic" then is
         Q, G = baseline_matrices(method, L1, M1)
+        factors = (L1, 1.0 / M1) if method == "biharmonic" else None
         same = sys1 if method in ("biharmonic",) + HOST_BASELINES else None
     if soft_weight is None:
         k, w = c, None
@@ -215,7 +224,7 @@ def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
         k = problem.n_hard
         area = np.bincount(components, np.asarray(A_star))[components[:c]]
         w = soft_weights(problem.X_c, problem.constraint_edges, k, soft_weight, area)
-    es = energy_system(Q, G, problem.X_c, k, w, make if same is None else (lambda A: same))
+    es = energy_system(Q, G, problem.X_c, k, w, make if same is None else (lambda A, f: same), factors)
     clock("factorize")
     model = Model(from_scipy(problem.S), X_c, V_star, A_star, jnp.asarray(open_boundary(problem.F, n)), F, sys2, from_scipy(Q2_fc), es,
                   curvature, method)
@@ -225,9 +234,10 @@ def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
 def open_boundary(F: np.ndarray, n: int) -> np.ndarray:
     """``(n,)`` bool: the vertices on an edge that only one face of ``F (m,3)`` uses."""
     E = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), 1)
-    edges, count = np.unique(E, axis=0, return_counts=True)
+    key, count = np.unique(E[:, 0] * n + E[:, 1], return_counts=True)  # 1-D: fast to sort
     rim = np.zeros(n, dtype=bool)
-    rim[edges[count == 1].ravel()] = True
+    once = key[count == 1]
+    rim[once // n] = rim[once % n] = True
     return rim
 
 
@@ -430,7 +440,7 @@ def normals_to_vertices(net: CurveNetwork, spacing: float | None = None, **optio
         raise OptionError(f"method {options['method']!r} is solved with SciPy outside JAX and has no "
                           "differentiable map; use surface() for it")
     disc = discretize(net, spacing)
-    model, keep, _ = build_model(Problem.of(disc), **options)
+    model, keep, _ = build_model(Problem.of(disc), **options, resolves=True)
     return NormalsToVertices(model, keep, disc, options), jnp.asarray(net.normals)
 
 
