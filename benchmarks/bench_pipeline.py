@@ -32,7 +32,7 @@ from tqdm import tqdm
 
 import curvejax
 from curvejax import examples
-from curvejax.pipeline import Problem, build_model, discretize
+from curvejax.pipeline import Problem, build_model, discretize, vertices_from_normals
 from curvejax.solvers import cg_iterations
 
 #: (network builder, spacing that gives REF_VERTICES vertices in all); n ~ 1 / h^2.
@@ -95,11 +95,12 @@ def _cg_against_direct(net, runs) -> dict:
     problem = Problem.of(discretize(net))
     out = {}
     for backend in ("direct", "cg"):
-        model, keep, _ = build_model(problem, solver=backend)
-        fn = jax.jit(lambda n, model=model: curvejax.pipeline.vertices_from_normals(model, n))
+        model, keep, _ = build_model(problem, solver=backend, resolves=True)
         n0 = jnp.asarray(net.normals)
-        fn(n0).block_until_ready()
-        out[f"{backend}_fn"], V = _median_time(lambda: fn(n0), runs)
+        # the model is an argument, not a closed-over constant that XLA would fold at compile time
+        fn = lambda: vertices_from_normals(model, n0)  # noqa: E731
+        fn().block_until_ready()
+        out[f"{backend}_fn"], V = _median_time(fn, runs)
         if backend == "cg":
             es = model.energy
             b = es.rhs0 - es.B @ model.X_c[: es.k]  # a right-hand side of the final system's size

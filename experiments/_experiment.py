@@ -1,4 +1,4 @@
-"""What the figure scripts share: their command line and their CSV files.
+"""What the experiment scripts share: their command line and their CSV files.
 
 Not an experiment itself (``curvejax reproduce`` skips names starting with ``_``); the scripts
 import it from their own folder, which ``python experiments/NAME.py`` and ``curvejax
@@ -26,9 +26,10 @@ def arguments(doc: str) -> argparse.Namespace:
 
 
 def write_csv(path: Path, rows: list[dict]) -> Path:
-    """Write ``rows`` (dicts with the same keys) to ``path``; floats keep 6 significant digits."""
+    """Write ``rows`` (dicts) to ``path`` with a header of every key in order (a row without a
+    key leaves its cell empty); floats keep 6 significant digits."""
     with open(path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w = csv.DictWriter(f, fieldnames=list(dict.fromkeys(k for r in rows for k in r)))
         w.writeheader()
         w.writerows({k: f"{v:.6g}" if isinstance(v, float) else v for k, v in r.items()} for r in rows)
     return path

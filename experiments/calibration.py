@@ -34,7 +34,7 @@ import curvejax
 from curvejax import examples, metrics, viz
 from curvejax.calibrate import calibrate_normals
 
-from _common import write_csv
+from _experiment import write_csv
 
 NOISE_DEGREES = (5.0, 15.0, 30.0)
 #: The issue's bar: at least this improvement on the sphere at 15 degrees within BAR_STEPS.

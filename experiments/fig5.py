@@ -14,7 +14,6 @@ methods of a row, so that the panels of a row compare.
 from __future__ import annotations
 
 import argparse
-import csv
 import sys
 from pathlib import Path
 
@@ -22,6 +21,7 @@ import numpy as np
 from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _experiment import write_csv  # noqa: E402
 from table1 import SHAPES, surfaces  # noqa: E402
 
 from curvejax import metrics, viz  # noqa: E402
@@ -87,10 +87,7 @@ def run(quick: bool = False, out: Path = Path("paper_figs")) -> list[Path]:
         summary.append(dict(shape=shape, method=method, measure=measure, min=v.min(), max=v.max(),
                             mean=v.mean(), std=v.std()))
     combined = viz.panel_grid(out / "fig5.png", panels, titles, ncols=len(ORDER), dpi=100)
-    with open(out / "fig5.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(summary[0]))
-        w.writeheader()
-        w.writerows(summary)
+    write_csv(out / "fig5.csv", summary)
     return [*panels, combined]
 
 

@@ -10,7 +10,6 @@ and, once per shape, the biharmonic V*. This is the measurement behind surface()
 from __future__ import annotations
 
 import argparse
-import csv
 import itertools
 from pathlib import Path
 
@@ -18,6 +17,7 @@ from tqdm import tqdm
 
 import curvejax
 from curvejax import examples, metrics
+from _experiment import write_csv
 
 SHAPES = {
     "sphere": (lambda quick: examples.sphere(spacing=0.05 if quick else 0.0255), metrics.sphere_distance),
@@ -39,10 +39,7 @@ def run(quick: bool = False, out: Path = Path("paper_figs")) -> list[dict]:
         if (curvature, energy) == ("signed", "area"):
             rows.append({**base, "method": "biharmonic", **metrics.summary(dist(s.initial_vertices[c:]))})
     out.mkdir(parents=True, exist_ok=True)
-    with open(out / "options.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    write_csv(out / "options.csv", rows)
     return rows
 
 

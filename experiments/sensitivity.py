@@ -32,7 +32,7 @@ from curvejax import examples, viz
 from curvejax.geometry import tangent_basis
 from curvejax.sensitivity import rotate
 
-from _common import write_csv
+from _experiment import write_csv
 
 SHAPES = {
     "sphere": lambda spacing=None: examples.sphere(spacing=spacing or examples.SPHERE_SPACING),

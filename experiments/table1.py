@@ -13,8 +13,8 @@ approach the paper's numbers). Sizes are Table 1's (``--quick``: coarser spacing
 from __future__ import annotations
 
 import argparse
-import csv
 import itertools
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,6 +29,9 @@ import curvejax
 from curvejax import examples, metrics
 from curvejax.baselines import MIN_FREE_NEIGHBOURS, laplacian_and_areas
 from curvejax.propagate import biharmonic_matrix, split
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # for _experiment, also under runpy
+from _experiment import write_csv  # noqa: E402
 
 
 @dataclass(frozen=True)
@@ -103,10 +106,7 @@ def run(quick: bool = False, out: Path = Path("paper_figs"), spacings: dict | No
         if method == "biharmonic":
             variants += _biharmonic_variants(shape, net, s)
     out.mkdir(parents=True, exist_ok=True)
-    with open(out / "table1.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=COLUMNS)
-        w.writeheader()
-        w.writerows(rows)
+    write_csv(out / "table1.csv", [{k: r[k] for k in COLUMNS} for r in rows])
     seconds = time.perf_counter() - t0
     (out / "table1.md").write_text(markdown(rows, other_weights, variants, quick, spacings, seconds))
     return rows

@@ -1,0 +1,105 @@
+"""Sparse factorisers on the biharmonic systems of the sphere network, in one process.
+
+    python benchmarks/bench_factorize.py [--runs N] [--spacings H ...] [--out DIR]
+
+For the propagation matrix ``Q_ff = (L_s M^-1 L_s)_ff`` (planar weights) at several sizes:
+factorisation and back-substitution of three right-hand sides with cholespy, PARDISO (MKL,
+through pypardiso, with curvejax's settings and a reused instance) and SciPy's SuperLU, next to
+libigl's whole ``harmonic(k=2)`` on the same mesh; also conjugate gradients on the second matrix
+(weights from ``V*``) preconditioned by the first matrix's factor, against factorising it.
+The medians of ``--runs`` runs go to DIR/bench_factorize.md (default benchmarks/results/).
+This is the measurement behind ``solvers/direct.py``'s choice of factoriser.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from pathlib import Path
+
+import igl
+import jax.numpy as jnp
+import numpy as np
+import scipy.sparse.linalg as sla
+
+import curvejax
+from curvejax import examples
+from curvejax.operators import LaplacianPattern, cotangent_laplacian, to_scipy, voronoi_areas
+from curvejax.pipeline import Problem
+from curvejax.propagate import biharmonic_matrix, split
+from curvejax.solvers import direct
+
+
+def _median(f, runs):
+    times, out = [], None
+    for _ in range(runs):
+        t = time.perf_counter()
+        out = f()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times), out
+
+
+def _operators(problem, corners):
+    F, n = problem.F, problem.n
+    C = jnp.asarray(corners)
+    L = to_scipy(cotangent_laplacian(C, LaplacianPattern.of(F, n)))
+    return L, np.asarray(voronoi_areas(C, jnp.asarray(F), n))
+
+
+def bench(h: float, runs: int) -> dict:
+    disc = curvejax.discretize(examples.sphere(spacing=h))
+    problem = Problem.of(disc)
+    c = len(problem.X_c)
+    A, B = split(biharmonic_matrix(*_operators(problem, problem.corners)), c)
+    b = np.ascontiguousarray(-(B @ problem.X_c))
+    row = dict(unknowns=A.shape[0])
+    factorizers = [f for f in direct.FACTORIZERS if f != "pardiso" or direct.pypardiso is not None]
+    for name in factorizers:
+        direct.CholeskyFactor(A, name)  # warm: PARDISO's instance pool, libraries loaded
+        row[f"{name} factor"], f = _median(lambda: direct.CholeskyFactor(A, name), runs)
+        row[f"{name} solve3"], _ = _median(lambda: f.solve(b), runs)
+    row["splu factor"], lu = _median(lambda: sla.splu(A.tocsc()), runs)
+    row["splu solve3"], _ = _median(lambda: lu.solve(b), runs)
+    V0 = disc.tessellation.V0
+    row["igl.harmonic"], _ = _median(lambda: igl.harmonic(V0, problem.F, np.arange(c), problem.X_c, 2), runs)
+
+    # The second matrix, with weights from V*: factorise it, or CG preconditioned by the first.
+    first = direct.CholeskyFactor(A)
+    V_star = np.vstack([problem.X_c, first.solve(b)])
+    A2, B2 = split(biharmonic_matrix(*_operators(problem, V_star[problem.F])), c)
+    b2 = -(B2 @ problem.X_c)
+    row["second: factor"], _ = _median(lambda: direct.CholeskyFactor(A2), runs)
+    steps = []
+    P = sla.LinearOperator(A2.shape, matvec=first.solve)
+
+    def pcg():
+        steps.append(0)
+        return sla.cg(A2, b2[:, 0], rtol=1e-12, maxiter=1000, M=P,
+                      callback=lambda x: steps.__setitem__(-1, steps[-1] + 1))
+
+    t, _ = _median(pcg, runs)
+    row["second: PCG per column"], row["second: PCG iterations"] = t, steps[-1]
+    return row
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--runs", type=int, default=5)
+    ap.add_argument("--spacings", type=float, nargs="+", default=[0.0363, 0.0255, 0.01817])
+    ap.add_argument("--out", type=Path, default=Path("benchmarks/results"))
+    a = ap.parse_args(argv)
+    rows = [bench(h, a.runs) for h in a.spacings]
+    keys = list(rows[0])
+    lines = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
+    for r in rows:
+        lines.append("| " + " | ".join(f"{r[k]:.4f}" if isinstance(r[k], float) else str(r[k])
+                                          for k in keys) + " |")
+    md = "Seconds, medians of %d runs.\n\n" % a.runs + "\n".join(lines) + "\n"
+    a.out.mkdir(parents=True, exist_ok=True)
+    (a.out / "bench_factorize.md").write_text(md)
+    print(md)
+
+
+if __name__ == "__main__":
+    main()
