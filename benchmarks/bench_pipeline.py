@@ -95,7 +95,7 @@ def _cg_against_direct(net, runs) -> dict:
     problem = Problem.of(discretize(net))
     out = {}
     for backend in ("direct", "cg"):
-        model, keep, _ = build_model(problem, solver=backend, resolves=True)
+        model, keep, _ = build_model(problem, solver=backend)
         n0 = jnp.asarray(net.normals)
         # the model is an argument, not a closed-over constant that XLA would fold at compile time
         fn = lambda: vertices_from_normals(model, n0)  # noqa: E731

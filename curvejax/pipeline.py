@@ -153,13 +153,8 @@ class Problem:
 
 def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
                 soft_weight: float | None = None, laplacian: str = "initial",
-                curvature: str = "signed", energy: str = "area", resolves: bool = False):
+                curvature: str = "signed", energy: str = "area"):
     """Operators, propagation of ``V*``, factorisations and the final system for ``problem``.
-
-    ``resolves``: the model will solve many times (``normals_to_vertices``), so the direct
-    factors are made by cholespy, whose back-substitution is the fastest measured (3.7 ms for
-    three right-hand sides at 10k unknowns, PARDISO 5.4 ms); for a few solves (``surface``)
-    PARDISO's faster factorisation wins (0.089 s against 0.125 s; ``solvers/direct.py``).
 
     Returns ``(model, keep, timings)``: ``keep`` holds the host-side factors, which must stay
     alive while ``model`` is used.
@@ -173,9 +168,7 @@ def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
     backend = default_backend() if solver == "auto" else solver
     _check_option("solver", backend, BACKENDS + ("auto",))
     keep: list = []
-    factorizer = "cholespy" if resolves else None
-    make = lambda A, factors: spd_system(A, backend, keep, factors=factors,  # noqa: E731
-                                         factorizer=factorizer)
+    make = lambda A, factors: spd_system(A, backend, keep, factors=factors)  # noqa: E731
     timings = {}
     c, n = len(problem.X_c), problem.n
     F = jnp.asarray(problem.F)
@@ -440,7 +433,7 @@ def normals_to_vertices(net: CurveNetwork, spacing: float | None = None, **optio
         raise OptionError(f"method {options['method']!r} is solved with SciPy outside JAX and has no "
                           "differentiable map; use surface() for it")
     disc = discretize(net, spacing)
-    model, keep, _ = build_model(Problem.of(disc), **options, resolves=True)
+    model, keep, _ = build_model(Problem.of(disc), **options)
     return NormalsToVertices(model, keep, disc, options), jnp.asarray(net.normals)
 
 

@@ -5,11 +5,13 @@ jit-compiled functions are shared by every mesh of the same size and nothing rec
 new factor is made) and reaches it through ``jax.pure_callback``; back-substitution of all
 right-hand sides at once is a few milliseconds.
 
-The factoriser is chosen by measurement (``benchmarks/bench_factorize.py``): MKL's PARDISO
-(through pypardiso) factorised the biharmonic systems of the sphere network 2.2x to 3.5x faster
-than cholespy on this 2-core machine (0.067 s against 0.148 s at 10k unknowns, 0.30 s against
-1.07 s at 40k), and libigl's whole ``harmonic`` took longer than cholespy's factorisation alone.
-MKL exists for x86-64 only; elsewhere cholespy serves.
+The factoriser is chosen by measurement (``benchmarks/bench_factorize.py``, 2 cores, medians):
+MKL's PARDISO (through pypardiso, with the settings below) factorised the sphere network's
+biharmonic system in 0.071 / 0.154 / 0.364 s at 10k / 20k / 39k unknowns, cholespy in
+0.113 / 0.316 / 0.727 s and SciPy's SuperLU in 0.177 / 0.542 / 1.714 s (libigl's whole
+``harmonic``: 0.115 / 0.343 / 1.164 s); back-substitution of three right-hand sides took
+3.3 / 7.2 / 14.8 ms against cholespy's 1.8 / 10.3 / 16.5 ms. MKL exists for x86-64 only;
+elsewhere cholespy serves.
 """
 
 from __future__ import annotations
