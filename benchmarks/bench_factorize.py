@@ -19,13 +19,12 @@ import time
 from pathlib import Path
 
 import igl
-import jax.numpy as jnp
 import numpy as np
 import scipy.sparse.linalg as sla
 
 import curvejax
 from curvejax import examples
-from curvejax.operators import LaplacianPattern, cotangent_laplacian, to_scipy, voronoi_areas
+from curvejax.operators import laplacian_and_areas
 from curvejax.pipeline import Problem
 from curvejax.propagate import biharmonic_matrix, split
 from curvejax.solvers import direct
@@ -42,9 +41,7 @@ def _median(f, runs):
 
 def _operators(problem, corners):
     F, n = problem.F, problem.n
-    C = jnp.asarray(corners)
-    L = to_scipy(cotangent_laplacian(C, LaplacianPattern.of(F, n)))
-    return L, np.asarray(voronoi_areas(C, jnp.asarray(F), n))
+    return laplacian_and_areas(corners, F, n)
 
 
 def bench(h: float, runs: int) -> dict:

@@ -26,7 +26,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from .errors import OptionError, SolveError
-from .operators import LaplacianPattern, cotangent_laplacian, to_scipy, voronoi_areas
+from .operators import laplacian_and_areas
 from .propagate import biharmonic_matrix, split
 from .solvers import default_backend, spd_system, solve
 
@@ -38,23 +38,19 @@ HOST_BASELINES = ("method4",)
 MIN_FREE_NEIGHBOURS = 4
 
 
-def laplacian_and_areas(C: np.ndarray, F: np.ndarray, n: int) -> tuple[sp.csr_matrix, np.ndarray]:
-    """``(L_s (n,n), M (n,))`` (SciPy, numpy) from the corner coordinates ``C (m,3,d)`` of the
-    faces ``F (m,3)`` (``operators.py``)."""
-    C = jnp.asarray(C)
-    L = to_scipy(cotangent_laplacian(C, LaplacianPattern.of(np.asarray(F), n)))
-    return L, np.asarray(voronoi_areas(C, jnp.asarray(F), n))
-
-
-def baseline_matrices(method: str, L: sp.spmatrix, M: np.ndarray) -> tuple[sp.csr_matrix, sp.csr_matrix]:
+def baseline_matrices(method: str, L: sp.spmatrix, M: np.ndarray, biharmonic: sp.spmatrix | None = None
+                      ) -> tuple[sp.csr_matrix, sp.csr_matrix]:
     """``(Q (n,n), G (n,n))`` of a positions-only baseline in the form of the final solve
     (``solve.py``): ``Q_ff V_f = -Q_fc X_c - (G H)_f`` with ``G = 0``. ``L (n,n)`` is ``L_s``,
-    ``M (n,)`` the vertex areas. ``"method4"`` shares the biharmonic operator here; its curvature
-    constraints are added by :func:`method4`."""
+    ``M (n,)`` the vertex areas; ``biharmonic``: ``L M^-1 L`` when the caller has it.
+    ``"method4"`` shares the biharmonic operator here; its curvature constraints are added by
+    :func:`method4`."""
     powers = {"biharmonic": 2, "triharmonic": 3, "method4": 2}
     if method not in powers:
         raise OptionError(f"unknown baseline {method!r}; choose one of {', '.join(map(repr, BASELINES))}")
     n = L.shape[0]
+    if powers[method] == 2 and biharmonic is not None:
+        return biharmonic, sp.csr_matrix((n, n))
     return biharmonic_matrix(L, M, powers[method]), sp.csr_matrix((n, n))
 
 

@@ -60,12 +60,25 @@ def mean_curvature_vectors(V: jax.Array, N: jax.Array, F: jax.Array, A: jax.Arra
     ``V (n,3)`` positions, ``N (n,3)`` unit vertex normals, ``F (m,3)`` counter-clockwise faces,
     ``A (n,)`` Voronoi areas.
     """
-    m = normalize(N[F].sum(1))  # (m,3)
+    return mean_curvature_vectors_on(opposite_edges(V, F, A), N, F, n)
+
+
+@jax.jit
+def opposite_edges(V: jax.Array, F: jax.Array, A: jax.Array) -> jax.Array:
+    """``E (m,3,3)``: the edge of each face ``F (m,3)`` opposite each corner, counter-clockwise,
+    over twice the corner vertex's area ``A (n,)``: the part of formula (1) that depends on the
+    positions ``V (n,3)`` alone, computed once when only the normals change."""
     X = V[F]
-    opposite = X[:, [2, 0, 1]] - X[:, [1, 2, 0]]  # edge opposite corner i, counter-clockwise
-    contrib = jnp.cross(m[:, None, :], opposite)
-    h1 = jax.ops.segment_sum(contrib.reshape(-1, 3), F.ravel(), num_segments=n) / A[:, None]
-    return 0.5 * h1
+    return (X[:, [2, 0, 1]] - X[:, [1, 2, 0]]) * (0.5 / A[F])[..., None]
+
+
+@partial(jax.jit, static_argnames=("n",))
+def mean_curvature_vectors_on(E: jax.Array, N: jax.Array, F: jax.Array, n: int) -> jax.Array:
+    """``hvec (n,3)`` of formula (1) (halved) from ``E = opposite_edges(V, F, A)`` and unit
+    vertex normals ``N (n,3)``."""
+    m = normalize(N[F].sum(1))  # (m,3) the face's average normal
+    contrib = jnp.cross(m[:, None, :], E)
+    return jax.ops.segment_sum(contrib.reshape(-1, 3), F.ravel(), num_segments=n)
 
 
 def curvature_targets(hvec: jax.Array, N: jax.Array, curvature: str, rim: jax.Array) -> jax.Array:

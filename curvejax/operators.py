@@ -30,11 +30,13 @@ _PREV = np.array([2, 0, 1])
 
 @dataclass(frozen=True)
 class LaplacianPattern:
-    """The sparsity of ``L_s`` for faces ``F (m,3)``: sorted unique ``rows, cols (nnz,)`` and
+    """The sparsity of ``L_s`` for faces ``F (m,3)``: its CSR structure ``indptr (n+1,)``,
+    ``cols (nnz,)`` (sorted within rows), the row of each entry ``rows (nnz,)`` and
     ``slot (m,12)``, the entry each face's 12 contributions add to."""
 
     rows: np.ndarray
     cols: np.ndarray
+    indptr: np.ndarray
     slot: np.ndarray
     n: int
 
@@ -42,12 +44,40 @@ class LaplacianPattern:
     def of(cls, F: np.ndarray, n: int) -> "LaplacianPattern":
         F = np.asarray(F, dtype=np.int64)
         j, k = F[:, _NEXT], F[:, _PREV]
-        # Per face and corner: (j,k), (k,j) get +w; (j,j), (k,k) get -w.
-        r = np.concatenate([j, k, j, k], axis=1)
-        c = np.concatenate([k, j, j, k], axis=1)
-        key = r * n + c
-        uniq, slot = np.unique(key.ravel(), return_inverse=True)
-        return cls(uniq // n, uniq % n, slot.reshape(len(F), 12), n)
+        # Per face and corner: (j,k), (k,j) get +w; (j,j), (k,k) get -w. The entries are the
+        # directed edges opposite each corner and the diagonal (every vertex's, so that it
+        # reads off by vertex).
+        key = np.concatenate([(j * n + k).ravel(), (k * n + j).ravel(), np.arange(n) * (n + 1)])
+        uniq, inverse = _unique_inverse(key)
+        off = inverse[: 6 * len(F)].reshape(2, len(F), 3)
+        diag = inverse[6 * len(F):]
+        slot = np.concatenate([off[0], off[1], diag[j], diag[k]], axis=1)
+        rows, cols = uniq // n, uniq % n
+        indptr = np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=n))])
+        return cls(rows, cols, indptr, slot, n)
+
+    def csr(self, values: np.ndarray) -> sp.csr_matrix:
+        """The SciPy CSR matrix with this pattern and ``values (nnz,)``, in canonical form."""
+        A = sp.csr_matrix((np.asarray(values), self.cols, self.indptr), shape=(self.n, self.n))
+        A.has_canonical_format = True  # sorted and unique by construction
+        return A
+
+
+def _unique_inverse(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.unique(key, return_inverse=True)`` for non-negative int64 ``key``: one plain sort of
+    each key packed with its position, several times faster than ``np.unique`` (numpy 2.4:
+    1.5 ms against 16 ms for 120k keys)."""
+    bits = max(int(len(key)).bit_length(), 1)
+    if int(key.max(initial=0)).bit_length() + bits > 62:
+        return np.unique(key, return_inverse=True)
+    packed = np.sort((key << bits) | np.arange(len(key)))
+    sorted_key, where = packed >> bits, packed & ((1 << bits) - 1)
+    first = np.empty(len(key), dtype=bool)
+    first[:1] = True
+    np.not_equal(sorted_key[1:], sorted_key[:-1], out=first[1:])
+    inverse = np.empty(len(key), dtype=np.int64)
+    inverse[where] = np.cumsum(first) - 1
+    return sorted_key[first], inverse
 
 
 def cotangents(C: jax.Array) -> jax.Array:
@@ -72,6 +102,22 @@ def cotangent_laplacian(C: jax.Array, pattern: LaplacianPattern) -> jsparse.BCOO
     idx = jnp.asarray(np.stack([pattern.rows, pattern.cols], 1))
     return jsparse.BCOO((vals, idx), shape=(pattern.n, pattern.n), indices_sorted=True,
                         unique_indices=True)
+
+
+def laplacian_and_areas(C, F: np.ndarray, n: int, pattern: LaplacianPattern | None = None
+                        ) -> tuple[sp.csr_matrix, np.ndarray]:
+    """``(L_s (n,n), M (n,))`` as SciPy CSR (canonical) and numpy, from the corner coordinates
+    ``C (m,3,d)`` of the faces ``F (m,3)``; ``pattern``: ``LaplacianPattern.of(F, n)``, when the
+    caller has it."""
+    pattern = LaplacianPattern.of(F, n) if pattern is None else pattern
+    vals, M = _laplacian_and_areas(jnp.asarray(C), jnp.asarray(pattern.slot), jnp.asarray(F),
+                                   len(pattern.rows), n)
+    return pattern.csr(np.asarray(vals)), np.asarray(M)
+
+
+@partial(jax.jit, static_argnames=("nnz", "n"))
+def _laplacian_and_areas(C, slot, F, nnz, n):
+    return _laplacian_values(C, slot, nnz), voronoi_areas(C, F, n)
 
 
 @partial(jax.jit, static_argnames=("n",))
@@ -103,9 +149,8 @@ def to_scipy(A: jsparse.BCOO) -> sp.csr_matrix:
 def from_scipy(A: sp.spmatrix) -> jsparse.BCOO:
     """A SciPy sparse matrix as a JAX BCOO matrix with sorted unique indices."""
     A = sp.csr_matrix(A)
-    A.sum_duplicates()
-    A.sort_indices()
-    coo = A.tocoo()
-    idx = np.stack([coo.row, coo.col], 1).astype(np.int64)
-    return jsparse.BCOO((jnp.asarray(coo.data), jnp.asarray(idx)), shape=A.shape,
+    A.sum_duplicates()  # a check only, when A is canonical already
+    rows = np.repeat(np.arange(A.shape[0], dtype=A.indices.dtype), np.diff(A.indptr))
+    idx = np.stack([rows, A.indices], 1)
+    return jsparse.BCOO((jnp.asarray(A.data), jnp.asarray(idx)), shape=A.shape,
                         indices_sorted=True, unique_indices=True)

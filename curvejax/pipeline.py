@@ -17,12 +17,12 @@ import scipy.sparse as sp
 from jax.experimental import sparse as jsparse
 from scipy.sparse.csgraph import connected_components
 
-from .baselines import BASELINES, HOST_BASELINES, baseline_matrices, laplacian_and_areas, method4
-from .curvature import CURVATURES, curvature_targets, mean_curvature_vectors, normalize
+from .baselines import BASELINES, HOST_BASELINES, baseline_matrices, method4
+from .curvature import CURVATURES, curvature_targets, mean_curvature_vectors_on, normalize, opposite_edges
 from .cycles import Cycles, find_cycles
 from .errors import NetworkError, OptionError, SolveError
 from .network import CurveNetwork
-from .operators import LaplacianPattern, cotangent_laplacian, from_scipy, to_scipy, voronoi_areas
+from .operators import LaplacianPattern, from_scipy, laplacian_and_areas, to_scipy, voronoi_areas
 from .propagate import biharmonic_matrix, propagate, propagate_normals, split
 from .resample import Resampling, resample
 from .solve import ENERGIES, EnergySystem, energy_matrices, energy_system, soft_weights, solve_positions
@@ -78,14 +78,16 @@ class Model:
 
     ``S (c,P)`` resamples input normals onto the ``c`` curve vertices at positions
     ``X_c (c,3)``; ``V_star (n,3)`` the propagated positions; ``A_star (n,)`` their Voronoi
-    areas; ``rim (n,)`` marks the vertices on the mesh's open boundary; ``normals``/``normal_B``
-    the propagation system of ``N*``; ``energy`` the final solve.
+    areas; ``E_star (m,3,3)`` the faces' edges that formula (1) takes from them
+    (``curvature.opposite_edges``); ``rim (n,)`` marks the vertices on the mesh's open boundary;
+    ``normals``/``normal_B`` the propagation system of ``N*``; ``energy`` the final solve.
     """
 
     S: jsparse.BCOO
     X_c: jax.Array
     V_star: jax.Array
     A_star: jax.Array
+    E_star: jax.Array
     rim: jax.Array
     F: jax.Array
     normals: SPDSystem
@@ -107,7 +109,7 @@ def curvature_target(model: Model, N_star: jax.Array) -> jax.Array:
     """``H (n,3)``: the mean curvature vectors of formula (1) on ``V*`` with normals ``N*`` that
     energy (2) aims for (``curvature.curvature_targets``)."""
     n = model.V_star.shape[0]
-    hvec = mean_curvature_vectors(model.V_star, N_star, model.F, model.A_star, n)
+    hvec = mean_curvature_vectors_on(model.E_star, N_star, model.F, n)
     return curvature_targets(hvec, N_star, model.curvature, model.rim)
 
 
@@ -176,39 +178,40 @@ def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
 
     clock = _Clock(timings)
     pattern = LaplacianPattern.of(problem.F, n)
-    corners = jnp.asarray(problem.corners)
-    L1 = to_scipy(cotangent_laplacian(corners, pattern))
-    M1 = np.asarray(voronoi_areas(corners, F, n))
-    Q1_ff, Q1_fc = split(biharmonic_matrix(L1, M1), c)
+    L1, M1 = laplacian_and_areas(problem.corners, problem.F, n, pattern)
+    Q1 = biharmonic_matrix(L1, M1)
+    Q1_ff, Q1_fc = split(Q1, c)
     clock("operators")
     sys1 = make(Q1_ff, (-L1[c:, c:], 1.0 / M1[c:]))
     clock("factorize")
     B1 = from_scipy(Q1_fc)
     V_star = propagate(sys1, B1, X_c)
-    check_converged(sys1, V_star[c:], -(B1 @ X_c), "position propagation")
+    check_converged(sys1, V_star[c:], lambda: -(B1 @ X_c), "position propagation")
     clock("propagate")
 
-    A_star = voronoi_areas(V_star[F], F, n)
     if laplacian == "initial":
-        L2 = to_scipy(cotangent_laplacian(V_star[F], pattern))
-        M2 = np.asarray(A_star)
-        Q2_ff, Q2_fc = split(biharmonic_matrix(L2, M2), c)
+        L2, M2 = laplacian_and_areas(V_star[F], problem.F, n, pattern)
+        Q2 = biharmonic_matrix(L2, M2)
+        Q2_ff, Q2_fc = split(Q2, c)
         clock("operators")
-        sys2 = make(Q2_ff, (-L2[c:, c:], 1.0 / M2[c:]))
+        sys2, B2 = make(Q2_ff, (-L2[c:, c:], 1.0 / M2[c:])), from_scipy(Q2_fc)
         clock("factorize")
     else:
-        L2, M2, Q2_ff, Q2_fc, sys2 = L1, M1, Q1_ff, Q1_fc, sys1
+        M2 = np.asarray(voronoi_areas(V_star[F], F, n))
+        L2, Q2, sys2, B2 = L1, Q1, sys1, B1
+    A_star = jnp.asarray(M2)
 
     # Each connected component is surfaced as it would be alone: scales are per component.
     components = _components(problem.F, n)
     if method == "ours":
-        Q, G, d = energy_matrices(L2, M2, energy, components)
+        # (with area weights the energy's matrix is the propagation matrix Q2)
+        Q, G, d = energy_matrices(L2, M2, energy, components, biharmonic=Q2)
         factors = (L2, d)  # Q = L2 diag(d) L2, for cg's preconditioner
         # with area weights and hard constraints the final matrix is the propagation matrix
         same = sys2 if energy == "area" and soft_weight is None else None
     else:
         # the baselines take the first (planar) weights, like V*, which "biharmonic" then is
-        Q, G = baseline_matrices(method, L1, M1)
+        Q, G = baseline_matrices(method, L1, M1, biharmonic=Q1)
         factors = (L1, 1.0 / M1) if method == "biharmonic" else None
         same = sys1 if method in ("biharmonic",) + HOST_BASELINES else None
     if soft_weight is None:
@@ -217,19 +220,21 @@ def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
         k = problem.n_hard
         area = np.bincount(components, np.asarray(A_star))[components[:c]]
         w = soft_weights(problem.X_c, problem.constraint_edges, k, soft_weight, area)
-    es = energy_system(Q, G, problem.X_c, k, w, make if same is None else (lambda A, f: same), factors)
+    es = energy_system(Q, G, problem.X_c, k, w, make, factors, system=same)
     clock("factorize")
-    model = Model(from_scipy(problem.S), X_c, V_star, A_star, jnp.asarray(open_boundary(problem.F, n)), F, sys2, from_scipy(Q2_fc), es,
-                  curvature, method)
+    model = Model(from_scipy(problem.S), X_c, V_star, A_star, opposite_edges(V_star, F, A_star),
+                  jnp.asarray(open_boundary(problem.F, n)), F, sys2, B2, es, curvature, method)
     return model, keep, timings
 
 
 def open_boundary(F: np.ndarray, n: int) -> np.ndarray:
     """``(n,)`` bool: the vertices on an edge that only one face of ``F (m,3)`` uses."""
     E = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), 1)
-    key, count = np.unique(E[:, 0] * n + E[:, 1], return_counts=True)  # 1-D: fast to sort
+    key = np.sort(E[:, 0] * n + E[:, 1])  # (np.unique's counts take ten times longer)
+    starts = np.flatnonzero(np.concatenate([[True], key[1:] != key[:-1]]))
+    count = np.diff(np.append(starts, len(key)))
     rim = np.zeros(n, dtype=bool)
-    once = key[count == 1]
+    once = key[starts[count == 1]]
     rim[once // n] = rim[once % n] = True
     return rim
 
@@ -391,8 +396,7 @@ def _evaluate(model: Model, normals_in, timings: dict, problem: Problem | None =
 
 def _check_final(model: Model, H, V):
     es = model.energy
-    b = es.rhs0 - es.B @ model.X_c[: es.k] - es.G @ H
-    check_converged(es.system, V[es.k:], b, "final")
+    check_converged(es.system, V[es.k:], lambda: es.rhs0 - es.G @ H, "final")
     if not np.isfinite(np.asarray(V)).all():
         raise SolveError("the surface has non-finite vertices; the mesh may have degenerate triangles")
 

@@ -34,7 +34,9 @@ def biharmonic_matrix(L: sp.spmatrix, M: np.ndarray, power: int = 2) -> sp.csr_m
     Q = -L
     for _ in range(power - 1):
         Q = Q @ Minv @ (-L)
-    return sp.csr_matrix(Q)
+    Q = sp.csr_matrix(Q)
+    Q.sort_indices()  # canonical: its blocks then convert without sorting
+    return Q
 
 
 def split(Q: sp.spmatrix, c: int) -> tuple[sp.csr_matrix, sp.csr_matrix]:

@@ -49,20 +49,24 @@ ENERGIES = ("area", "uniform")
 @jax.tree_util.register_dataclass
 @dataclass(frozen=True)
 class EnergySystem:
-    """The final solve: ``system`` for ``Q_UU + w' W``, ``B = Q_UK (u,k)``, ``G_U (u,n)`` and the
-    constant part ``rhs0 (u,3)`` of the right-hand side; the first ``k`` vertices are known."""
+    """The final solve: ``system`` for ``Q_UU + w' W``, ``G_U (u,n)`` and the part of the
+    right-hand side that the target ``H`` does not change, ``rhs0 = w' W V*_U - Q_UK V_K (u,3)``;
+    the first ``k`` vertices are known."""
 
     system: SPDSystem
-    B: jsparse.BCOO
     G: jsparse.BCOO
     rhs0: jax.Array
     k: int = field(metadata=dict(static=True))
 
 
-def energy_matrices(L: sp.spmatrix, M: np.ndarray, energy: str, components: np.ndarray | None = None):
+def energy_matrices(L: sp.spmatrix, M: np.ndarray, energy: str, components: np.ndarray | None = None,
+                    biharmonic: sp.spmatrix | None = None):
     """``(Q (n,n), G (n,n), d (n,))`` of the energy (see the module docstring), ``Q = L diag(d) L``;
-    ``components (n,)`` labels the mesh's connected components (None: one)."""
+    ``components (n,)`` labels the mesh's connected components (None: one); ``biharmonic``:
+    ``L M^-1 L`` (``propagate.biharmonic_matrix``) when the caller has it, the area energy's ``Q``."""
     L = sp.csr_matrix(L)
+    if energy == "area" and biharmonic is not None:
+        return biharmonic, L, 1.0 / M
     if energy == "area":
         d = 1.0 / M
     elif energy == "uniform":
@@ -72,7 +76,9 @@ def energy_matrices(L: sp.spmatrix, M: np.ndarray, energy: str, components: np.n
     else:
         raise OptionError(f"unknown energy {energy!r}; choose one of {ENERGIES}")
     G = sp.csr_matrix(L @ sp.diags(d * M))  # L for the area energy, abar L M^-1 for uniform
-    return sp.csr_matrix(G @ sp.diags(1.0 / M) @ L), G, d
+    Q = sp.csr_matrix(G @ sp.diags(1.0 / M) @ L)
+    Q.sort_indices()
+    return Q, G, d
 
 
 def soft_weights(X_c: np.ndarray, curve_edges: np.ndarray, k: int, soft_weight: float,
@@ -94,31 +100,34 @@ def soft_weights(X_c: np.ndarray, curve_edges: np.ndarray, k: int, soft_weight: 
 
 
 def energy_system(Q: sp.spmatrix, G: sp.spmatrix, X_c: np.ndarray, k: int, w: np.ndarray | None,
-                  make_system, factors) -> EnergySystem:
+                  make_system, factors, system: SPDSystem | None = None) -> EnergySystem:
     """Eliminate the first ``k`` vertices (known) from the energy ``Q, G``.
 
     ``w (c,)``: soft penalties of the curve vertices (None for hard constraints, ``k = c``).
     ``make_system(A, factors)`` prepares the SciPy matrix ``A`` for solving (see ``solvers``);
     ``factors = (L, d)`` with ``Q = L diag(d) L`` (the preconditioner of ``cg``; None: Jacobi).
+    ``system``: the prepared system of ``Q_UU`` when the caller has one (hard constraints).
     """
     Q = sp.csr_matrix(Q)
     n = Q.shape[0]
-    A = Q[k:, k:]
     rhs0 = np.zeros((n - k, 3))
+    if system is None:
+        A = Q[k:, k:]
+        if w is not None:
+            pad = np.zeros(n - k)
+            pad[: len(w) - k] = w[k:]
+            A = A + sp.diags(pad)
+        if factors is not None:
+            L, d = factors
+            factors = (-sp.csr_matrix(L)[k:, k:], d[k:])
+        system = make_system(sp.csr_matrix(A), factors)
     if w is not None:
-        pad = np.zeros(n - k)
-        pad[: len(w) - k] = w[k:]
-        A = A + sp.diags(pad)
         rhs0[: len(w) - k] = w[k:, None] * X_c[k:]
-    if factors is not None:
-        L, d = factors
-        factors = (-sp.csr_matrix(L)[k:, k:], d[k:])
-    system = make_system(sp.csr_matrix(A), factors)
-    return EnergySystem(system, from_scipy(Q[k:, :k]), from_scipy(G[k:]), jnp.asarray(rhs0), k)
+    rhs0 -= Q[k:, :k] @ X_c[:k]
+    return EnergySystem(system, from_scipy(G[k:]), jnp.asarray(rhs0), k)
 
 
 def solve_positions(es: EnergySystem, X_c: jax.Array, H: jax.Array) -> jax.Array:
     """``V (n,3)`` minimising the energy with target ``H (n,3)`` and curve positions ``X_c``."""
-    X_K = X_c[: es.k]
-    V_U = solve(es.system, es.rhs0 - es.B @ X_K - es.G @ H)
-    return jnp.concatenate([X_K, V_U])
+    V_U = solve(es.system, es.rhs0 - es.G @ H)
+    return jnp.concatenate([X_c[: es.k], V_U])

@@ -31,7 +31,7 @@ from tqdm import tqdm
 
 from curvejax import examples, viz
 from curvejax.curvature import cotan_mean_curvature_vectors, mean_curvature_vectors
-from curvejax.operators import LaplacianPattern, cotangent_laplacian, to_scipy, voronoi_areas
+from curvejax.operators import laplacian_and_areas, voronoi_areas
 from _experiment import arguments, print_rows, scratch, write_csv
 
 AXES = (1.0, 0.75, 0.5)
@@ -55,8 +55,8 @@ def smoothed_normals(V: np.ndarray, F: np.ndarray, N: np.ndarray, t: float) -> n
     """``(n,3)``: ``N`` after one implicit heat step of time ``t`` (``(M - t L_s) X = M N``),
     normalised; backward Euler, so stable for any ``t``."""
     C = jnp.asarray(V[F])
-    L = to_scipy(cotangent_laplacian(C, LaplacianPattern.of(F, len(V))))
-    M = sp.diags(np.asarray(voronoi_areas(C, jnp.asarray(F), len(V))))
+    L, M = laplacian_and_areas(C, F, len(V))
+    M = sp.diags(M)
     return unit(factorized(sp.csc_matrix(M - t * L))(M @ N))
 
 

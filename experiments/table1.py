@@ -27,7 +27,8 @@ from tqdm import tqdm
 
 import curvejax
 from curvejax import examples, metrics
-from curvejax.baselines import MIN_FREE_NEIGHBOURS, laplacian_and_areas
+from curvejax.baselines import MIN_FREE_NEIGHBOURS
+from curvejax.operators import laplacian_and_areas
 from curvejax.propagate import biharmonic_matrix, split
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # for _experiment, also under runpy

@@ -11,6 +11,7 @@ import scipy.sparse.csgraph
 import curvejax
 from curvejax import baselines, examples
 from curvejax.errors import OptionError
+from curvejax.operators import laplacian_and_areas
 from curvejax.propagate import biharmonic_matrix
 
 METHODS = ("ours", "biharmonic", "triharmonic", "method4")
@@ -74,7 +75,7 @@ def test_paraboloid_with_planar_weights():
     b = _constraints(V0, F, 2)
     order = np.r_[b, np.setdiff1d(np.arange(len(V0)), b)]
     rank = np.argsort(order)
-    L, M = baselines.laplacian_and_areas(V0[order][rank[F]], rank[F], len(V0))
+    L, M = laplacian_and_areas(V0[order][rank[F]], rank[F], len(V0))
     b1 = np.tile([0.0, 0.0, 4.0], (len(b), 1))
     V = baselines.method4(L, M, rank[F], P[b], b1)
     assert np.abs(V - P[order]).max() < 1e-10
@@ -128,7 +129,7 @@ def test_method4_is_the_constrained_minimiser(cap):
     # with a dense null-space basis.
     V, F, c = cap
     n = len(V)
-    L, M = baselines.laplacian_and_areas(V[F], F, n)
+    L, M = laplacian_and_areas(V[F], F, n)
     b1 = -2 * V[:c]
     W = baselines.method4(L, M, F, V[:c], b1)
     Q = biharmonic_matrix(L, M).toarray()
@@ -166,5 +167,5 @@ def test_baseline_options_are_checked():
     with pytest.raises(OptionError, match="soft"):
         curvejax.surface(net, method="triharmonic", soft_weight=1.0)
     with pytest.raises(OptionError, match="unknown"):
-        baselines.baseline_matrices("quadharmonic", *baselines.laplacian_and_areas(
+        baselines.baseline_matrices("quadharmonic", *laplacian_and_areas(
             np.eye(3)[None], np.array([[0, 1, 2]]), 3))

@@ -8,7 +8,7 @@ import igl
 import numpy as np
 import pytest
 
-from curvejax import examples, metrics
+from curvejax import metrics
 from curvejax.cli import main
 
 

@@ -7,7 +7,7 @@ import pytest
 
 import curvejax  # noqa: F401
 from curvejax.curvature import mean_curvature_vectors, scalar_curvature
-from curvejax.operators import LaplacianPattern, cotangent_laplacian, to_scipy, voronoi_areas
+from curvejax.operators import laplacian_and_areas, voronoi_areas
 from curvejax.solve import energy_matrices
 
 
@@ -56,8 +56,7 @@ def _solve_sphere(factor):
     fixed = np.flatnonzero((np.abs(V) < 0.05).any(1))
     free = np.setdiff1d(np.arange(len(V)), fixed)
     n = len(V)
-    L = to_scipy(cotangent_laplacian(V[F], LaplacianPattern.of(F, n)))
-    M = np.asarray(voronoi_areas(jnp.asarray(V[F]), jnp.asarray(F), n))
+    L, M = laplacian_and_areas(V[F], F, n)
     h = factor * np.einsum("ij,ij->i", _hvec(V, V, F), V)
     Q, G, _ = energy_matrices(L, M, "area")
     import scipy.sparse.linalg as sla

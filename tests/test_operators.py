@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import curvejax  # noqa: F401  (float64)
-from curvejax.operators import LaplacianPattern, cotangent_laplacian, to_scipy, voronoi_areas
+from curvejax.operators import LaplacianPattern, cotangent_laplacian, laplacian_and_areas, to_scipy, voronoi_areas
 
 
 @pytest.fixture(scope="module")
@@ -57,7 +57,6 @@ def test_laplacian_of_position_on_sphere_is_minus_two_normal():
     # L x ~ -2 H n with H = 1/r: on a sphere of radius 2, M^-1 L_s x . n ~ -1.
     V, F = gp.icosphere(4)
     V = 2 * V
-    L = to_scipy(cotangent_laplacian(V[F], LaplacianPattern.of(F, len(V))))
-    M = np.asarray(voronoi_areas(jnp.asarray(V[F]), jnp.asarray(F), len(V)))
+    L, M = laplacian_and_areas(V[F], F, len(V))
     lap_n = np.einsum("ij,ij->i", (L @ V) / M[:, None], V / 2)
     assert np.median(lap_n) == pytest.approx(-1.0, rel=1e-3)

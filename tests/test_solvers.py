@@ -4,11 +4,12 @@ import gpytoolbox as gp
 import jax
 import jax.numpy as jnp
 import numpy as np
+import scipy.sparse as sp
 import pytest
 
 import curvejax  # noqa: F401
 from curvejax.errors import SolveError
-from curvejax.operators import LaplacianPattern, cotangent_laplacian, to_scipy, voronoi_areas
+from curvejax.operators import laplacian_and_areas, to_scipy
 from curvejax.propagate import biharmonic_matrix, split
 from curvejax.solvers import check_converged, solve, spd_system
 
@@ -17,8 +18,7 @@ from curvejax.solvers import check_converged, solve, spd_system
 def biharmonic_block():
     V, F = gp.icosphere(3)
     n = len(V)
-    L = to_scipy(cotangent_laplacian(V[F], LaplacianPattern.of(F, n)))
-    M = np.asarray(voronoi_areas(jnp.asarray(V[F]), jnp.asarray(F), n))
+    L, M = laplacian_and_areas(V[F], F, n)
     A, _ = split(biharmonic_matrix(L, M), 40)
     return A
 
@@ -77,15 +77,44 @@ def test_factorizers_solve_to_rounding(biharmonic_block, factorizer):
     B = np.random.default_rng(5).standard_normal((biharmonic_block.shape[0], 3))
     X = f.solve(B)
     assert np.abs(biharmonic_block @ X - B).max() <= 1e-10 * np.abs(B).max()
-    del f
-    if factorizer == "pardiso":  # a freed factor's PARDISO instance serves the next one
-        assert direct._PARDISO_POOL
-        g = direct.CholeskyFactor(biharmonic_block, factorizer)
-        np.testing.assert_allclose(g.solve(B), X, rtol=0, atol=1e-12 * np.abs(X).max())
+
+
+def test_pardiso_factors_of_one_pattern_share_an_analysis(biharmonic_block):
+    from curvejax.solvers import direct
+
+    if direct.pypardiso is None:
+        pytest.skip("pypardiso (MKL) is not available on this platform")
+    A = biharmonic_block.tocsr()
+    # same pattern, other values: a factor in another slot of the same analysis must solve the
+    # other matrix, not the first one's
+    A2 = A.copy()
+    A2.data = A2.data * (1.0 + 0.5 * np.random.default_rng(8).random(A2.nnz))
+    A2 = (A2 + A2.T) * 0.5 + sp.identity(A.shape[0]) * np.abs(A2).sum(1).max()
+    A2 = sp.csr_matrix(A2)
+    assert (sp.triu(A2) != 0).nnz == sp.triu(A).nnz
+    f, g = direct.CholeskyFactor(A), direct.CholeskyFactor(A2)
+    assert f.analysis is g.analysis and f._slot != g._slot
+    B = np.random.default_rng(9).standard_normal((A.shape[0], 3))
+    assert np.abs(A @ f.solve(B) - B).max() <= 1e-10 * np.abs(B).max()
+    assert np.abs(A2 @ g.solve(B) - B).max() <= 1e-10 * np.abs(B).max()
+    # a freed slot serves the next factor
+    slot = g._slot
+    del g
+    h = direct.CholeskyFactor(A2)
+    assert h.analysis is f.analysis and h._slot == slot
+    assert np.abs(A2 @ h.solve(B[:, 0]) - B[:, 0]).max() <= 1e-10 * np.abs(B).max()
+
+
+def test_pardiso_rejects_an_indefinite_matrix(biharmonic_block):
+    from curvejax.solvers import direct
+
+    if direct.pypardiso is None:
+        pytest.skip("pypardiso (MKL) is not available on this platform")
+    with pytest.raises(SolveError, match="not positive definite"):
+        direct.CholeskyFactor(-sp.csr_matrix(biharmonic_block))
 
 
 def test_multigrid_preconditioner_cuts_cg_iterations():
-    import curvejax
     from curvejax import examples
     from curvejax.pipeline import Problem, build_model
     from curvejax.solvers import cg_iterations

@@ -128,13 +128,14 @@ def relative_residual(system: SPDSystem, x: jax.Array, b: jax.Array) -> float:
 def check_converged(system: SPDSystem, x, b, what: str, bound: float = 1e-6) -> float:
     """Raise :class:`SolveError` when the solve of ``what`` left a residual above ``bound``
     (CG), or a non-finite solution (both back ends: a Cholesky back-substitution is exact to
-    rounding, so its residual is not worth a matvec)."""
+    rounding, so its residual is not worth a matvec). ``b``: the right-hand side, or a function
+    that computes it (called for CG only)."""
     if system.backend == "direct":
         if not np.isfinite(np.asarray(x)).all():
             raise SolveError(f"the {what} solve gave non-finite values; the matrix may be "
                              "singular: check for degenerate triangles or patches")
         return 0.0
-    res = relative_residual(system, x, b)
+    res = relative_residual(system, x, b() if callable(b) else b)
     if not np.isfinite(res) or res > bound:
         hint = (f"CG stopped at its limit of {system.max_steps} iterations; use solver='direct', "
                 "or a coarser spacing" if system.backend == "cg" else

@@ -5,23 +5,28 @@ jit-compiled functions are shared by every mesh of the same size and nothing rec
 new factor is made) and reaches it through ``jax.pure_callback``; back-substitution of all
 right-hand sides at once is a few milliseconds.
 
+A sparse Cholesky factorisation has two parts: the *analysis* (a fill-reducing ordering and the
+symbolic factorisation), which depends only on where the non-zeros are, and the *numeric*
+factorisation. The analysis is the larger part here (10k unknowns: 0.020 s against 0.010 s),
+and the pipeline's two biharmonic matrices, with planar and with ``V*`` weights, share one
+pattern: so PARDISO factors of the same pattern share one analysis (PARDISO's ``maxfct``), the
+second matrix costing a numeric factorisation only.
+
 The factoriser is chosen by measurement (``benchmarks/bench_factorize.py``, 2 cores, medians):
-MKL's PARDISO (through pypardiso, with the settings below) factorised the sphere network's
-biharmonic system in 0.071 / 0.154 / 0.364 s at 10k / 20k / 39k unknowns, cholespy in
-0.113 / 0.316 / 0.727 s and SciPy's SuperLU in 0.177 / 0.542 / 1.714 s (libigl's whole
-``harmonic``: 0.115 / 0.343 / 1.164 s); back-substitution of three right-hand sides took
-3.3 / 7.2 / 14.8 ms against cholespy's 1.8 / 10.3 / 16.5 ms. MKL exists for x86-64 only;
-elsewhere cholespy serves.
+MKL's PARDISO (through pypardiso's MKL, with the settings below) against cholespy and SciPy's
+SuperLU; MKL exists for x86-64 only, elsewhere cholespy serves.
 """
 
 from __future__ import annotations
 
+import ctypes
 import itertools
+import sys
+import threading
 import weakref
 
 import cholespy
 import jax
-import jax.numpy as jnp
 import numpy as np
 import scipy.sparse as sp
 
@@ -39,31 +44,127 @@ DEFAULT_FACTORIZER = "pardiso" if pypardiso is not None else "cholespy"
 _FACTORS: "weakref.WeakValueDictionary[int, CholeskyFactor]" = weakref.WeakValueDictionary()
 _IDS = itertools.count()
 
-#: PARDISO's settings (1-based iparm): our own (1), METIS ordering (2), no iterative refinement
-#: (8) and no pivot perturbation (10) or scaling (11, 13), which a positive definite system does
-#: not need, and the parallel factorisation and solve (24, 25). Measured at 10k unknowns: factor
-#: 0.089 s and back-substitution 5.4 ms (3 right-hand sides), against 0.057 s and 18 ms with
-#: MKL's defaults, which refine every solve twice.
-_PARDISO_IPARM = {1: 1, 2: 2, 8: 0, 10: 0, 11: 0, 13: 0, 24: 1, 25: 1}
-#: Idle PARDISO instances: a fresh one spends about 0.1 s setting up before its first
-#: factorisation (0.18 s against 0.07 s for a reused one at 10k unknowns), so freed factors
-#: give theirs back for the next.
-_PARDISO_POOL: list = []
+#: PARDISO's settings (1-based iparm), measured on the sphere network's biharmonic system
+#: (``benchmarks/bench_factorize.py``): our own (1); the minimum degree ordering (2 = 0) with the
+#: two-level factorisation (24 = 1), which orders as well as METIS (same fill) at two thirds of
+#: its analysis time, and whose back-substitution is twice as fast as the classic
+#: factorisation's (10k unknowns: 2.3 against 4.4 ms for three right-hand sides; 40k: 9.9
+#: against 27 ms), which the re-solves for new normals are made of; no iterative refinement
+#: (8) and no pivot perturbation (10) or scaling (11, 13), which a positive definite system
+#: does not need; the parallel solve (25); PARDISO's count of the factor's non-zeros (18 < 0).
+_PARDISO_IPARM = {1: 1, 2: 0, 8: 0, 10: 0, 11: 0, 13: 0, 18: -1, 24: 1, 25: 1}
+#: How many numeric factors one analysis serves (PARDISO's ``maxfct``).
+_MAX_FACTORS = 4
+_SPD = 2  # PARDISO's mtype: real symmetric positive definite
 
 
-def _pardiso_instance():
-    if _PARDISO_POOL:
-        return _PARDISO_POOL.pop()
-    ps = pypardiso.PyPardisoSolver(mtype=2)
-    for k, v in _PARDISO_IPARM.items():
-        ps.set_iparm(k, v)
-    return ps
+def _mkl_pardiso():
+    """MKL's ``pardiso`` entry point, from the library pypardiso located (loaded once)."""
+    global _PARDISO_FN
+    if _PARDISO_FN is None:
+        fn = pypardiso.PyPardisoSolver().libmkl.pardiso
+        i32 = ctypes.POINTER(ctypes.c_int32)
+        fn.argtypes = [ctypes.POINTER(ctypes.c_int64)] + [i32] * 5 + [ctypes.c_void_p, i32, i32, i32,
+                                                                     i32, i32, i32, ctypes.c_void_p,
+                                                                     ctypes.c_void_p, i32]
+        fn.restype = None
+        _PARDISO_FN = fn
+    return _PARDISO_FN
+
+
+_PARDISO_FN = None
+
+
+class _PardisoAnalysis:
+    """PARDISO's ordering and symbolic factorisation of the pattern of ``upper`` (the upper
+    triangle of an ``(n,n)`` SPD matrix, CSR, sorted), shared by up to ``_MAX_FACTORS`` numeric
+    factors, each in its own slot (PARDISO's ``mnum``)."""
+
+    def __init__(self, upper: sp.csr_matrix):
+        self.n = upper.shape[0]
+        self.indptr, self.indices = upper.indptr, upper.indices
+        # PARDISO indexes from 1
+        self._ia = (upper.indptr + 1).astype(np.int32)
+        self._ja = (upper.indices + 1).astype(np.int32)
+        self._pt = np.zeros(64, dtype=np.int64)
+        self.iparm = np.zeros(64, dtype=np.int32)
+        for k, v in _PARDISO_IPARM.items():
+            self.iparm[k - 1] = v
+        self._free = list(range(_MAX_FACTORS, 0, -1))
+        self._lock = threading.Lock()  # one PARDISO handle: one call at a time
+        self._call(11, 1, upper.data, np.zeros((self.n, 1), order="F"))
+
+    def same_pattern(self, upper: sp.csr_matrix) -> bool:
+        return (upper.shape[0] == self.n and len(upper.indices) == len(self.indices)
+                and np.array_equal(upper.indptr, self.indptr)
+                and np.array_equal(upper.indices, self.indices))
+
+    def _call(self, phase: int, mnum: int, data: np.ndarray, b: np.ndarray) -> np.ndarray:
+        x = np.zeros_like(b)
+        error = ctypes.c_int32(0)
+        i32 = lambda v: ctypes.byref(ctypes.c_int32(v))  # noqa: E731
+        p32 = lambda a: a.ctypes.data_as(ctypes.POINTER(ctypes.c_int32))  # noqa: E731
+        with self._lock:
+            _mkl_pardiso()(
+                self._pt.ctypes.data_as(ctypes.POINTER(ctypes.c_int64)), i32(_MAX_FACTORS),
+                i32(mnum), i32(_SPD), i32(phase), i32(self.n), data.ctypes.data, p32(self._ia),
+                p32(self._ja), None, i32(b.shape[1]), p32(self.iparm), i32(0), b.ctypes.data,
+                x.ctypes.data, ctypes.byref(error))
+        if error.value == -4:
+            raise SolveError("the matrix is not positive definite (PARDISO found a zero or "
+                             "negative pivot); check for degenerate triangles or patches")
+        if error.value != 0:
+            raise SolveError(f"PARDISO failed with error {error.value} (phase {phase})")
+        return x
+
+    def factorize(self, data: np.ndarray) -> int | None:
+        """Factorise the matrix with this pattern and values ``data`` into a free slot and
+        return it; None when every slot is taken."""
+        if not self._free:
+            return None
+        slot = self._free.pop()
+        try:
+            self._call(22, slot, data, np.zeros((self.n, 1), order="F"))
+        except BaseException:
+            self._free.append(slot)
+            raise
+        return slot
+
+    def solve(self, slot: int, data: np.ndarray, B: np.ndarray) -> np.ndarray:
+        """``A^-1 B`` for ``B (n,k)`` with the factor in ``slot``."""
+        return np.ascontiguousarray(self._call(33, slot, data, np.asfortranarray(B, dtype=np.float64)))
+
+    def release(self, slot: int):
+        self._call(0, slot, np.zeros(1), np.zeros((self.n, 1), order="F"))
+        self._free.append(slot)
+
+    def __del__(self):
+        if hasattr(self, "iparm") and not sys.is_finalizing():  # at exit the OS frees it
+            self._call(-1, 1, np.zeros(1), np.zeros((self.n, 1), order="F"))
+
+
+def upper_triangle(A: sp.spmatrix) -> sp.csr_matrix:
+    """The upper triangle of ``A (n,n)``, diagonal included, as canonical CSR (what PARDISO's
+    symmetric modes read); ``sp.triu`` makes the same through COO at five times the cost."""
+    A = sp.csr_matrix(A)
+    A.sum_duplicates()
+    rows = np.repeat(np.arange(A.shape[0]), np.diff(A.indptr))
+    keep = A.indices >= rows
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(rows[keep], minlength=A.shape[0]))])
+    U = sp.csr_matrix((A.data[keep], A.indices[keep], indptr), shape=A.shape)
+    U.has_canonical_format = True
+    return U
+
+
+#: The analyses of patterns that live factors use, for the next factor of the same pattern.
+_ANALYSES: "weakref.WeakSet[_PardisoAnalysis]" = weakref.WeakSet()
 
 
 class CholeskyFactor:
     """The factor of a sparse SPD matrix ``A (n,n)``, registered under ``handle``.
 
     ``factorizer``: ``"pardiso"`` or ``"cholespy"`` (default: :data:`DEFAULT_FACTORIZER`).
+    A PARDISO factor shares the analysis of any live factor with the same pattern.
     Keep this object alive as long as traced code may use its handle: the registry holds it
     weakly, so that a factor is freed with the model that made it.
     """
@@ -75,11 +176,19 @@ class CholeskyFactor:
             if pypardiso is None:
                 raise OptionError("the pardiso factoriser needs pypardiso (MKL, x86-64 only); "
                                   "use factorizer='cholespy'")
-            # PARDISO's symmetric positive definite mode reads the upper triangle.
-            self._upper = sp.triu(A, format="csr")
-            self._upper.sort_indices()
-            self._solver = _pardiso_instance()
-            self._solver.factorize(self._upper)
+            upper = upper_triangle(A)
+            self._data = np.ascontiguousarray(upper.data, dtype=np.float64)
+            self._slot = None
+            for analysis in list(_ANALYSES):
+                if analysis.same_pattern(upper):
+                    self._slot = analysis.factorize(self._data)
+                    if self._slot is not None:
+                        break
+            if self._slot is None:
+                analysis = _PardisoAnalysis(upper)
+                _ANALYSES.add(analysis)
+                self._slot = analysis.factorize(self._data)
+            self.analysis = analysis
         elif self.factorizer == "cholespy":
             coo = sp.coo_matrix(A)
             self._solver = cholespy.CholeskySolverD(
@@ -93,16 +202,17 @@ class CholeskyFactor:
 
     def solve(self, B: np.ndarray) -> np.ndarray:
         """``A^-1 B`` for ``B (n,)`` or ``(n,k)``."""
-        B = np.array(B, dtype=np.float64, order="C")  # a writable copy: cholespy wants one
+        B = np.asarray(B, dtype=np.float64)
         if self.factorizer == "pardiso":
-            return self._solver.solve(self._upper, B)
+            return self.analysis.solve(self._slot, self._data, B.reshape(self.n, -1)).reshape(B.shape)
+        B = np.array(B, order="C")  # a writable copy: cholespy wants one
         X = np.empty_like(B)
         self._solver.solve(B, X)
         return X
 
     def __del__(self):
-        if getattr(self, "factorizer", None) == "pardiso" and hasattr(self, "_solver"):
-            _PARDISO_POOL.append(self._solver)
+        if getattr(self, "_slot", None) is not None and not sys.is_finalizing():
+            self.analysis.release(self._slot)
 
 
 def _host_solve(handle, b):
