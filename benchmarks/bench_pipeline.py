@@ -9,7 +9,8 @@ constraints, ``igl.harmonic(V, F, b, bc, k=2)`` in the same process, and the rat
 to it; the same with ``laplacian="planar"`` (one factorisation); a re-solve for new normals (the
 jit-compiled ``fn`` of ``normals_to_vertices``, warm); one gradient of a scalar of ``fn``; the
 ``cg`` path's iterations and time against ``direct``; and the process's peak memory. Each
-timing is the median of ``--runs`` runs.
+timing is the median of ``--runs`` runs, taken in turn (ours, planar, igl, re-solve, gradient,
+then again).
 
 Writes DIR/bench_pipeline.json, DIR/bench_pipeline.md (default benchmarks/results/) and
 paper_figs/bench_scaling.png (time against vertices, log-log).
@@ -60,24 +61,31 @@ def bench_one(shape: str, target: int, runs: int) -> dict:
     make, h_ref, n_ref = SHAPES[shape]
     h = h_ref * np.sqrt(n_ref / target)
     net = make(h)
-    curvejax.surface(net)  # compile for this size
-    surfaces = []
-    total, s = _median_time(lambda: surfaces.append(curvejax.surface(net)) or surfaces[-1], runs)
-    stages = {k: statistics.median(x.timings[k] for x in surfaces) for k in s.timings}
+    s = curvejax.surface(net)  # compile for this size
     curvejax.surface(net, laplacian="planar")
-    planar, _ = _median_time(lambda: curvejax.surface(net, laplacian="planar"), runs)
-
     b = np.asarray(s.constrained)
-    igl_time, _ = _median_time(lambda: igl.harmonic(s.vertices, s.faces, b, s.vertices[b], 2), runs)
-
     fn, n0 = curvejax.normals_to_vertices(net)
-    n1 = examples.perturb_normals(net, 5.0, seed=1).normals
+    n1 = jnp.asarray(examples.perturb_normals(net, 5.0, seed=1).normals)
     fn(n0).block_until_ready()
-    resolve, _ = _median_time(lambda: fn(jnp.asarray(n1)), runs)
     grad = jax.jit(jax.grad(lambda n: jnp.sum(fn(n)[:, 2] ** 2)))
     grad(n0).block_until_ready()
-    gradient, _ = _median_time(lambda: grad(jnp.asarray(n1)), runs)
-
+    surfaces = []
+    jobs = {
+        "total": lambda: surfaces.append(curvejax.surface(net)) or surfaces[-1],
+        "planar": lambda: curvejax.surface(net, laplacian="planar"),
+        "igl": lambda: igl.harmonic(s.vertices, s.faces, b, s.vertices[b], 2),
+        "resolve": lambda: fn(n1),
+        "gradient": lambda: grad(n1),
+    }
+    # One run of each in turn, so that the machine's drift over time (here up to 30%) moves the
+    # numerator and denominator of every ratio alike.
+    times = {k: [] for k in jobs}
+    for _ in range(runs):
+        for k, f in jobs.items():
+            times[k].append(_median_time(f, 1)[0])
+    med = {k: statistics.median(v) for k, v in times.items()}
+    total, planar, igl_time, resolve, gradient = (med[k] for k in jobs)
+    stages = {k: statistics.median(x.timings[k] for x in surfaces) for k in surfaces[0].timings}
     row = dict(shape=shape, spacing=h, n_vertices=len(s.vertices), n_constrained=len(b),
                total=total, igl_harmonic=igl_time, ratio=total / igl_time,
                planar_total=planar, planar_ratio=planar / igl_time,
@@ -95,7 +103,7 @@ def _cg_against_direct(net, runs) -> dict:
     problem = Problem.of(discretize(net))
     out = {}
     for backend in ("direct", "cg"):
-        model, keep, _ = build_model(problem, solver=backend)
+        model, keep, _ = build_model(problem, solver=backend, many_solves=True)
         n0 = jnp.asarray(net.normals)
         # the model is an argument, not a closed-over constant that XLA would fold at compile time
         fn = lambda: vertices_from_normals(model, n0)  # noqa: E731

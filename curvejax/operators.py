@@ -21,6 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
 from jax.experimental import sparse as jsparse
 
 # Corner i's angle is opposite the edge (j, k).
@@ -31,13 +32,15 @@ _PREV = np.array([2, 0, 1])
 @dataclass(frozen=True)
 class LaplacianPattern:
     """The sparsity of ``L_s`` for faces ``F (m,3)``: its CSR structure ``indptr (n+1,)``,
-    ``cols (nnz,)`` (sorted within rows), the row of each entry ``rows (nnz,)`` and
-    ``slot (m,12)``, the entry each face's 12 contributions add to."""
+    ``cols (nnz,)`` (sorted within rows), the row of each entry ``rows (nnz,)``,
+    ``slot (m,12)``, the entry each face's 12 contributions add to, and ``faces (nnz,)``, how
+    many faces an off-diagonal entry's edge borders."""
 
     rows: np.ndarray
     cols: np.ndarray
     indptr: np.ndarray
     slot: np.ndarray
+    faces: np.ndarray
     n: int
 
     @classmethod
@@ -54,7 +57,18 @@ class LaplacianPattern:
         slot = np.concatenate([off[0], off[1], diag[j], diag[k]], axis=1)
         rows, cols = uniq // n, uniq % n
         indptr = np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=n))])
-        return cls(rows, cols, indptr, slot, n)
+        faces = np.bincount(inverse[: 6 * len(F)], minlength=len(uniq))  # each face adds an edge once
+        return cls(rows, cols, indptr, slot, faces, n)
+
+    def open_boundary(self) -> np.ndarray:
+        """``(n,)`` bool: the vertices on an edge that only one face borders."""
+        rim = np.zeros(self.n, dtype=bool)
+        rim[self.rows[(self.faces == 1) & (self.rows != self.cols)]] = True
+        return rim
+
+    def components(self) -> np.ndarray:
+        """``(n,)`` the connected component of each vertex."""
+        return connected_components(self.csr(np.ones(len(self.rows))), directed=False)[1]
 
     def csr(self, values: np.ndarray) -> sp.csr_matrix:
         """The SciPy CSR matrix with this pattern and ``values (nnz,)``, in canonical form."""
@@ -80,19 +94,60 @@ def _unique_inverse(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return sorted_key[first], inverse
 
 
-def cotangents(C: jax.Array) -> jax.Array:
+# The formulas are written once for both array modules (``xp``): JAX, jit-compiled, for
+# differentiable use, and numpy, in which the pipeline assembles its host-side matrices (at 10k
+# vertices, both matrices of the torus network: 6 ms against 9 ms dispatched to XLA on the CPU).
+
+
+def _corners(X, order, xp):
+    """``X (m,3,...)`` with its corners in ``order`` (``take``: numpy's fancy indexing is six
+    times slower)."""
+    return xp.take(X, order, axis=1)
+
+
+def _dot(u, v, xp):
+    """Row-wise dot products over the last axis (einsum: numpy's sum over a short last axis is
+    several times slower)."""
+    return xp.einsum("...d,...d->...", u, v)
+
+
+def cotangents(C, xp=jnp):
     """``cot (m,3)``: cotangent of each face's angle at each corner, from ``C (m,3,d)``."""
-    u = C[:, _NEXT] - C
-    v = C[:, _PREV] - C
-    dot = jnp.sum(u * v, -1)
-    cross = jnp.sqrt(jnp.maximum(jnp.sum(u * u, -1) * jnp.sum(v * v, -1) - dot**2, 0.0))
+    u = _corners(C, _NEXT, xp) - C
+    v = _corners(C, _PREV, xp) - C
+    dot = _dot(u, v, xp)
+    cross = xp.sqrt(xp.maximum(_dot(u, u, xp) * _dot(v, v, xp) - dot**2, 0.0))
     return dot / cross
+
+
+def _laplacian_contributions(cot, xp):
+    """``(m,12)``: what each face adds to the entries ``LaplacianPattern.slot`` of ``L_s``, from
+    its corners' cotangents ``cot (m,3)``."""
+    w = 0.5 * cot  # weight of the edge opposite each corner
+    return xp.concatenate([w, w, -w, -w], axis=1)
+
+
+def _corner_areas(C, cot, xp):
+    """``(m,3)``: each corner's share of its face in the mixed-Voronoi areas (Meyer et al. 2003).
+
+    On a face with no obtuse angle each corner gets its Voronoi region,
+    ``(|e_ij|^2 cot_k + |e_ik|^2 cot_j) / 8``; on an obtuse face the obtuse corner gets half
+    the face's area and the others a quarter each. ``cot (m,3)``: ``cotangents(C)``.
+    """
+    e = _corners(C, _PREV, xp) - _corners(C, _NEXT, xp)  # edge opposite each corner
+    sq = _dot(e, e, xp)
+    dot = -_dot(_corners(e, _NEXT, xp), _corners(e, _PREV, xp), xp)
+    area = 0.5 * xp.sqrt(xp.maximum(sq[:, 1] * sq[:, 2] - dot[:, 0] ** 2, 0.0))
+    voronoi = (_corners(sq, _NEXT, xp) * _corners(cot, _NEXT, xp)
+               + _corners(sq, _PREV, xp) * _corners(cot, _PREV, xp)) / 8
+    obtuse = cot < 0
+    any_obtuse = obtuse.any(1, keepdims=True)
+    return xp.where(any_obtuse, xp.where(obtuse, 0.5, 0.25) * area[:, None], voronoi)
 
 
 @partial(jax.jit, static_argnames=("nnz",))
 def _laplacian_values(C, slot, nnz):
-    w = 0.5 * cotangents(C)  # weight of the edge opposite each corner
-    contrib = jnp.concatenate([w, w, -w, -w], axis=1)
+    contrib = _laplacian_contributions(cotangents(C), jnp)
     return jax.ops.segment_sum(contrib.ravel(), slot.ravel(), num_segments=nnz)
 
 
@@ -104,40 +159,43 @@ def cotangent_laplacian(C: jax.Array, pattern: LaplacianPattern) -> jsparse.BCOO
                         unique_indices=True)
 
 
-def laplacian_and_areas(C, F: np.ndarray, n: int, pattern: LaplacianPattern | None = None
-                        ) -> tuple[sp.csr_matrix, np.ndarray]:
-    """``(L_s (n,n), M (n,))`` as SciPy CSR (canonical) and numpy, from the corner coordinates
-    ``C (m,3,d)`` of the faces ``F (m,3)``; ``pattern``: ``LaplacianPattern.of(F, n)``, when the
-    caller has it."""
-    pattern = LaplacianPattern.of(F, n) if pattern is None else pattern
-    vals, M = _laplacian_and_areas(jnp.asarray(C), jnp.asarray(pattern.slot), jnp.asarray(F),
-                                   len(pattern.rows), n)
-    return pattern.csr(np.asarray(vals)), np.asarray(M)
-
-
-@partial(jax.jit, static_argnames=("nnz", "n"))
-def _laplacian_and_areas(C, slot, F, nnz, n):
-    return _laplacian_values(C, slot, nnz), voronoi_areas(C, F, n)
-
-
 @partial(jax.jit, static_argnames=("n",))
 def voronoi_areas(C: jax.Array, F: jax.Array, n: int) -> jax.Array:
-    """``M (n,)``: mixed-Voronoi area of every vertex (Meyer et al. 2003), from ``C (m,3,d)``.
+    """``M (n,)``: mixed-Voronoi area of every vertex, from ``C (m,3,d)`` (see
+    :func:`_corner_areas`)."""
+    return jax.ops.segment_sum(_corner_areas(C, cotangents(C), jnp).ravel(), F.ravel(), num_segments=n)
 
-    On a face with no obtuse angle each corner gets its Voronoi region,
-    ``(|e_ij|^2 cot_k + |e_ik|^2 cot_j) / 8``; on an obtuse face the obtuse corner gets half
-    the face's area and the others a quarter each.
-    """
-    cot = cotangents(C)
-    e = C[:, _PREV] - C[:, _NEXT]  # edge opposite each corner
-    sq = jnp.sum(e * e, -1)
-    dot = -jnp.sum(e[:, _NEXT] * e[:, _PREV], -1)
-    area = 0.5 * jnp.sqrt(jnp.maximum(sq[:, 1] * sq[:, 2] - dot[:, 0] ** 2, 0.0))
-    voronoi = (sq[:, _NEXT] * cot[:, _NEXT] + sq[:, _PREV] * cot[:, _PREV]) / 8
-    obtuse = cot < 0
-    any_obtuse = obtuse.any(1, keepdims=True)
-    mixed = jnp.where(any_obtuse, jnp.where(obtuse, 0.5, 0.25) * area[:, None], voronoi)
-    return jax.ops.segment_sum(mixed.ravel(), F.ravel(), num_segments=n)
+
+def laplacian_and_areas(C, F: np.ndarray, n: int, pattern: LaplacianPattern | None = None
+                        ) -> tuple[sp.csr_matrix, np.ndarray]:
+    """``(L_s (n,n), M (n,))`` as SciPy CSR (canonical) and numpy, computed in numpy, from the
+    corner coordinates ``C (m,3,d)`` of the faces ``F (m,3)``; ``pattern``:
+    ``LaplacianPattern.of(F, n)``, when the caller has it."""
+    F = np.asarray(F)
+    pattern = LaplacianPattern.of(F, n) if pattern is None else pattern
+    C = np.asarray(C, dtype=np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):  # degenerate faces: as JAX, inf/nan
+        cot = cotangents(C, np)
+        vals = np.bincount(pattern.slot.ravel(), _laplacian_contributions(cot, np).ravel(),
+                           minlength=len(pattern.rows))
+        M = np.bincount(F.ravel(), _corner_areas(C, cot, np).ravel(), minlength=n)
+    return pattern.csr(vals), M
+
+
+def scale_rows(A: sp.spmatrix, s: np.ndarray) -> sp.csr_matrix:
+    """``diag(s) A`` for ``A (n,k)``, ``s (n,)``, without a sparse product (a fifth of its cost)."""
+    A = sp.csr_matrix(A, copy=True)
+    A.data *= np.repeat(s, np.diff(A.indptr))
+    return A
+
+
+def sorted_symmetric(Q: sp.spmatrix) -> sp.csr_matrix:
+    """The symmetric product ``Q`` (SciPy) in canonical CSR, so that its blocks convert without
+    sorting: a sparse product's rows come out unsorted, and the transpose, converted to CSR, is
+    ``Q`` sorted, at a quarter of the cost of sorting."""
+    Q = sp.csr_matrix(Q).T.tocsr()
+    Q.has_canonical_format = True
+    return Q
 
 
 def to_scipy(A: jsparse.BCOO) -> sp.csr_matrix:

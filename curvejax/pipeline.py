@@ -15,14 +15,13 @@ import jax.numpy as jnp
 import numpy as np
 import scipy.sparse as sp
 from jax.experimental import sparse as jsparse
-from scipy.sparse.csgraph import connected_components
 
 from .baselines import BASELINES, HOST_BASELINES, baseline_matrices, method4
 from .curvature import CURVATURES, curvature_targets, mean_curvature_vectors_on, normalize, opposite_edges
 from .cycles import Cycles, find_cycles
 from .errors import NetworkError, OptionError, SolveError
 from .network import CurveNetwork
-from .operators import LaplacianPattern, from_scipy, laplacian_and_areas, to_scipy, voronoi_areas
+from .operators import LaplacianPattern, from_scipy, laplacian_and_areas, voronoi_areas
 from .propagate import biharmonic_matrix, propagate, propagate_normals, split
 from .resample import Resampling, resample
 from .solve import ENERGIES, EnergySystem, energy_matrices, energy_system, soft_weights, solve_positions
@@ -155,9 +154,11 @@ class Problem:
 
 def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
                 soft_weight: float | None = None, laplacian: str = "initial",
-                curvature: str = "signed", energy: str = "area"):
+                curvature: str = "signed", energy: str = "area", many_solves: bool = False):
     """Operators, propagation of ``V*``, factorisations and the final system for ``problem``.
 
+    ``many_solves``: whether the model will be evaluated many times (``normals_to_vertices``),
+    which makes faster back-substitution worth a costlier factorisation (``solvers.direct``).
     Returns ``(model, keep, timings)``: ``keep`` holds the host-side factors, which must stay
     alive while ``model`` is used.
     """
@@ -170,7 +171,8 @@ def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
     backend = default_backend() if solver == "auto" else solver
     _check_option("solver", backend, BACKENDS + ("auto",))
     keep: list = []
-    make = lambda A, factors: spd_system(A, backend, keep, factors=factors)  # noqa: E731
+    make = lambda A, factors: spd_system(A, backend, keep, factors=factors,  # noqa: E731
+                                         many_solves=many_solves)
     timings = {}
     c, n = len(problem.X_c), problem.n
     F = jnp.asarray(problem.F)
@@ -190,7 +192,7 @@ def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
     clock("propagate")
 
     if laplacian == "initial":
-        L2, M2 = laplacian_and_areas(V_star[F], problem.F, n, pattern)
+        L2, M2 = laplacian_and_areas(np.asarray(V_star)[problem.F], problem.F, n, pattern)
         Q2 = biharmonic_matrix(L2, M2)
         Q2_ff, Q2_fc = split(Q2, c)
         clock("operators")
@@ -202,7 +204,7 @@ def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
     A_star = jnp.asarray(M2)
 
     # Each connected component is surfaced as it would be alone: scales are per component.
-    components = _components(problem.F, n)
+    components = pattern.components()
     if method == "ours":
         # (with area weights the energy's matrix is the propagation matrix Q2)
         Q, G, d = energy_matrices(L2, M2, energy, components, biharmonic=Q2)
@@ -223,27 +225,8 @@ def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
     es = energy_system(Q, G, problem.X_c, k, w, make, factors, system=same)
     clock("factorize")
     model = Model(from_scipy(problem.S), X_c, V_star, A_star, opposite_edges(V_star, F, A_star),
-                  jnp.asarray(open_boundary(problem.F, n)), F, sys2, B2, es, curvature, method)
+                  jnp.asarray(pattern.open_boundary()), F, sys2, B2, es, curvature, method)
     return model, keep, timings
-
-
-def open_boundary(F: np.ndarray, n: int) -> np.ndarray:
-    """``(n,)`` bool: the vertices on an edge that only one face of ``F (m,3)`` uses."""
-    E = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), 1)
-    key = np.sort(E[:, 0] * n + E[:, 1])  # (np.unique's counts take ten times longer)
-    starts = np.flatnonzero(np.concatenate([[True], key[1:] != key[:-1]]))
-    count = np.diff(np.append(starts, len(key)))
-    rim = np.zeros(n, dtype=bool)
-    once = key[starts[count == 1]]
-    rim[once // n] = rim[once % n] = True
-    return rim
-
-
-def _components(F: np.ndarray, n: int) -> np.ndarray:
-    """``(n,)`` the connected component of each vertex of the mesh ``F (m,3)``."""
-    E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]]])
-    A = sp.coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(n, n))
-    return connected_components(A, directed=False)[1]
 
 
 def _check_option(name, value, allowed):
@@ -437,7 +420,7 @@ def normals_to_vertices(net: CurveNetwork, spacing: float | None = None, **optio
         raise OptionError(f"method {options['method']!r} is solved with SciPy outside JAX and has no "
                           "differentiable map; use surface() for it")
     disc = discretize(net, spacing)
-    model, keep, _ = build_model(Problem.of(disc), **options)
+    model, keep, _ = build_model(Problem.of(disc), **options, many_solves=True)
     return NormalsToVertices(model, keep, disc, options), jnp.asarray(net.normals)
 
 

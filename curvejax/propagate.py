@@ -20,6 +20,7 @@ import scipy.sparse as sp
 from jax.experimental import sparse as jsparse
 
 from .curvature import normalize
+from .operators import scale_rows, sorted_symmetric
 from .solvers import SPDSystem, solve
 
 
@@ -29,14 +30,11 @@ def biharmonic_matrix(L: sp.spmatrix, M: np.ndarray, power: int = 2) -> sp.csr_m
     ``L (n,n)`` the cotangent matrix, ``M (n,)`` vertex areas. ``power=2`` is the bi-, 3 the
     triharmonic energy (libigl's ``harmonic(k)`` uses the same matrices).
     """
-    L = sp.csr_matrix(L)
-    Minv = sp.diags(1.0 / np.asarray(M))
-    Q = -L
+    L = -sp.csr_matrix(L)
+    Q = L
     for _ in range(power - 1):
-        Q = Q @ Minv @ (-L)
-    Q = sp.csr_matrix(Q)
-    Q.sort_indices()  # canonical: its blocks then convert without sorting
-    return Q
+        Q = Q @ scale_rows(L, 1.0 / np.asarray(M))
+    return sorted_symmetric(Q)
 
 
 def split(Q: sp.spmatrix, c: int) -> tuple[sp.csr_matrix, sp.csr_matrix]:

@@ -142,11 +142,12 @@ def _split_at_nodes(indices: np.ndarray, closed: bool, is_node: np.ndarray) -> l
 
 
 class _Spline(NamedTuple):
-    """A segment's cubic spline: chord-length parameters ``t (k,)`` of its samples, boundary
-    condition ``bc``, derivative ``speed``, and arc length ``arc (f,)`` at the parameters ``fine``."""
+    """A segment's cubic spline: chord-length parameters ``t (k,)`` of its samples, ``basis``
+    the spline of each sample's indicator (the curve's spline is ``basis @ X``), derivative
+    ``speed``, and arc length ``arc (f,)`` at the parameters ``fine``."""
 
     t: np.ndarray
-    bc: str
+    basis: CubicSpline
     speed: PPoly
     fine: np.ndarray
     arc: np.ndarray
@@ -155,15 +156,18 @@ class _Spline(NamedTuple):
 def _segment_spline(X: np.ndarray, loop: bool) -> _Spline:
     """The cubic spline through the samples ``X (k,3)`` of one segment, with its arc length."""
     t = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(X, axis=0), axis=1))])
-    bc = "periodic" if loop else "not-a-knot"
-    speed = CubicSpline(t, X, bc_type=bc).derivative()
+    Y = np.eye(len(t))
+    if loop:
+        Y[-1] = Y[0]  # the closing sample is the first one again
+    basis = CubicSpline(t, Y, bc_type="periodic" if loop else "not-a-knot")
+    # A cubic spline is linear in its data: the curve's is the basis times the samples.
+    speed = PPoly(basis.c @ X, t).derivative()
     # Arc length of the spline itself (not the chord lengths), on a fine grid.
-    fine = np.concatenate(
-        [np.linspace(a, b, _ARC_SUBSTEPS, endpoint=False) for a, b in zip(t[:-1], t[1:])] + [t[-1:]]
-    )
+    steps = np.arange(_ARC_SUBSTEPS) / _ARC_SUBSTEPS
+    fine = np.append((t[:-1, None] + np.diff(t)[:, None] * steps).ravel(), t[-1])
     v = np.linalg.norm(speed(fine), axis=1)
     arc = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(fine))])
-    return _Spline(t, bc, speed, fine, arc)
+    return _Spline(t, basis, speed, fine, arc)
 
 
 def _check_stretch(ci: int, samples: np.ndarray, spline: _Spline):
@@ -192,11 +196,7 @@ def _segment_resampling(spline: _Spline, spacing: float):
     t_out = np.interp(np.linspace(0, arc[-1], n_int + 1), arc, spline.fine)
     t_out[0], t_out[-1] = t[0], t[-1]
 
-    Y = np.eye(len(t))
-    if spline.bc == "periodic":
-        Y[-1] = Y[0]  # the closing sample is the first one again
-    basis = CubicSpline(t, Y, bc_type=spline.bc)
-    W = basis(t_out)
+    W = spline.basis(t_out)
     W[0], W[-1] = 0.0, 0.0
     W[0, 0] = W[-1, -1] = 1.0  # the nodes exactly, not to rounding
     d0, d1 = spline.speed(t[0]), -spline.speed(t[-1])

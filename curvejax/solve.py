@@ -40,7 +40,7 @@ import scipy.sparse as sp
 from jax.experimental import sparse as jsparse
 
 from .errors import OptionError
-from .operators import from_scipy
+from .operators import from_scipy, scale_rows, sorted_symmetric
 from .solvers import SPDSystem, solve
 
 ENERGIES = ("area", "uniform")
@@ -75,10 +75,9 @@ def energy_matrices(L: sp.spmatrix, M: np.ndarray, energy: str, components: np.n
         d = (np.bincount(labels, M) / np.bincount(labels))[labels] / M**2
     else:
         raise OptionError(f"unknown energy {energy!r}; choose one of {ENERGIES}")
-    G = sp.csr_matrix(L @ sp.diags(d * M))  # L for the area energy, abar L M^-1 for uniform
-    Q = sp.csr_matrix(G @ sp.diags(1.0 / M) @ L)
-    Q.sort_indices()
-    return Q, G, d
+    # L is symmetric: G = L diag(d M) = (diag(d M) L)^T, L for the area energy, abar L M^-1 else
+    G = scale_rows(L, d * M).T.tocsr()
+    return sorted_symmetric(G @ scale_rows(L, 1.0 / M)), G, d
 
 
 def soft_weights(X_c: np.ndarray, curve_edges: np.ndarray, k: int, soft_weight: float,

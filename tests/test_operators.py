@@ -60,3 +60,16 @@ def test_laplacian_of_position_on_sphere_is_minus_two_normal():
     L, M = laplacian_and_areas(V[F], F, len(V))
     lap_n = np.einsum("ij,ij->i", (L @ V) / M[:, None], V / 2)
     assert np.median(lap_n) == pytest.approx(-1.0, rel=1e-3)
+
+
+def test_pattern_finds_the_open_boundary_and_the_components():
+    from curvejax import examples
+
+    V, F, bottom, top = examples.tube()
+    n = len(V)
+    pattern = LaplacianPattern.of(np.concatenate([F, F + n]), 2 * n)  # two tubes, apart
+    rim = np.zeros(n, dtype=bool)
+    rim[bottom] = rim[top] = True
+    np.testing.assert_array_equal(pattern.open_boundary(), np.concatenate([rim, rim]))
+    labels = pattern.components()
+    assert len(set(labels[:n])) == len(set(labels[n:])) == 1 and labels[0] != labels[n]

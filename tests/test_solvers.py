@@ -132,3 +132,14 @@ def test_multigrid_preconditioner_cuts_cg_iterations():
     # a warm start from the solution of a nearby right-hand side needs fewer
     _, warm = cg_iterations(mg, 1.001 * b, xm)
     assert int(warm) < int(nm)
+
+
+def test_direct_matvec_is_the_factored_matrix(biharmonic_block):
+    from curvejax.solvers import direct
+
+    keep = []
+    s = spd_system(biharmonic_block, "direct", keep)
+    assert s.A is None  # the direct back end keeps its matrix on the host
+    B = np.random.default_rng(10).standard_normal((2, biharmonic_block.shape[0], 3))
+    out = jax.vmap(lambda b: direct.direct_matvec(s.handle, b))(jnp.asarray(B))
+    np.testing.assert_allclose(out, np.stack([biharmonic_block @ b for b in B]), rtol=1e-13, atol=1e-9)

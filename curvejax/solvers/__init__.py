@@ -23,7 +23,7 @@ from jax.experimental import sparse as jsparse
 from ..errors import OptionError, SolveError
 from ..operators import from_scipy
 from .cg import cg_solve
-from .direct import CholeskyFactor, direct_solve
+from .direct import CholeskyFactor, direct_matvec, direct_solve
 from .multigrid import Multigrid, multigrid, vcycle
 
 BACKENDS = ("direct", "cg")
@@ -47,13 +47,15 @@ def default_backend() -> str:
 class SPDSystem:
     """A sparse SPD matrix ``A (u,u)`` ready to solve with.
 
-    ``handle``: the Cholesky factor's handle (``direct``). For ``cg``, the preconditioner: with
+    ``A``: the matrix as a JAX sparse matrix, for ``cg``'s products; None for ``direct``, whose
+    products (which ``custom_linear_solve`` traces but, the matrix being constant, never runs)
+    go to the factor's host copy. ``handle``: the Cholesky factor's handle (``direct``). For ``cg``, the preconditioner: with
     ``A ~ L diag(d) L`` known, ``mg`` a V-cycle for ``L`` and ``d_inv (u,)`` (see
     ``multigrid.py``); otherwise Jacobi, ``d_inv`` the inverse diagonal of ``A`` and no ``mg``.
     ``backend``, ``tol`` and ``max_steps`` are static.
     """
 
-    A: jsparse.BCOO
+    A: jsparse.BCOO | None
     d_inv: jax.Array
     mg: Multigrid | None
     handle: jax.Array
@@ -63,13 +65,15 @@ class SPDSystem:
 
 
 def spd_system(A: sp.spmatrix, backend: str, keep: list, tol: float = CG_TOL,
-               max_steps: int | None = None, factors=None, factorizer: str | None = None) -> SPDSystem:
+               max_steps: int | None = None, factors=None, factorizer: str | None = None,
+               many_solves: bool = False) -> SPDSystem:
     """Prepare ``A`` (SciPy, SPD) for ``backend``; a direct factor is appended to ``keep``,
     which the caller must hold for as long as it solves.
 
     ``factors = (L, d)``, an SPD ``L (u,u)`` and ``d (u,)`` with ``A ~ L diag(d) L``, gives
     ``cg`` its multilevel preconditioner; without it, ``cg`` uses Jacobi. ``factorizer``: the
-    direct back end's (``direct.FACTORIZERS``; default ``direct.DEFAULT_FACTORIZER``).
+    direct back end's (``direct.FACTORIZERS``; default ``direct.DEFAULT_FACTORIZER``);
+    ``many_solves``: whether its factor will serve many solves (``direct.CholeskyFactor``).
     """
     if backend not in BACKENDS:
         raise OptionError(f"unknown solver {backend!r}; choose one of {BACKENDS} or 'auto'")
@@ -78,14 +82,15 @@ def spd_system(A: sp.spmatrix, backend: str, keep: list, tol: float = CG_TOL,
     A = sp.csr_matrix(A)
     handle, mg, d_inv = -1, None, 1.0 / A.diagonal()
     if backend == "direct":
-        factor = CholeskyFactor(A, factorizer)
+        factor = CholeskyFactor(A, factorizer, many_solves)
         keep.append(factor)
         handle = factor.handle
     elif factors is not None:
         L, d = factors
         mg, d_inv = multigrid(L), 1.0 / np.asarray(d)
     return SPDSystem(
-        from_scipy(A), jnp.asarray(d_inv), mg, jnp.asarray(handle, dtype=jnp.int64),
+        None if backend == "direct" else from_scipy(A), jnp.asarray(d_inv), mg,
+        jnp.asarray(handle, dtype=jnp.int64),
         backend, tol, max_steps if max_steps is not None else
         (CG_MAX_STEPS_MG if mg is not None else max(1000, 10 * A.shape[0])),
     )
@@ -100,7 +105,10 @@ def precondition(system: SPDSystem, r: jax.Array) -> jax.Array:
 
 def solve(system: SPDSystem, b: jax.Array, x0: jax.Array | None = None) -> jax.Array:
     """``A^-1 b`` for ``b (u,d)``; ``x0`` warm-starts CG (the direct solver ignores it)."""
-    matvec = lambda x: system.A @ x  # noqa: E731
+    if system.backend == "direct":
+        matvec = lambda x: direct_matvec(system.handle, x)  # noqa: E731
+    else:
+        matvec = lambda x: system.A @ x  # noqa: E731
 
     def inverse(_, r):
         if system.backend == "direct":

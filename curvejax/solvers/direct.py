@@ -44,15 +44,18 @@ DEFAULT_FACTORIZER = "pardiso" if pypardiso is not None else "cholespy"
 _FACTORS: "weakref.WeakValueDictionary[int, CholeskyFactor]" = weakref.WeakValueDictionary()
 _IDS = itertools.count()
 
-#: PARDISO's settings (1-based iparm), measured on the sphere network's biharmonic system
-#: (``benchmarks/bench_factorize.py``): our own (1); the minimum degree ordering (2 = 0) with the
-#: two-level factorisation (24 = 1), which orders as well as METIS (same fill) at two thirds of
-#: its analysis time, and whose back-substitution is twice as fast as the classic
-#: factorisation's (10k unknowns: 2.3 against 4.4 ms for three right-hand sides; 40k: 9.9
-#: against 27 ms), which the re-solves for new normals are made of; no iterative refinement
-#: (8) and no pivot perturbation (10) or scaling (11, 13), which a positive definite system
-#: does not need; the parallel solve (25); PARDISO's count of the factor's non-zeros (18 < 0).
-_PARDISO_IPARM = {1: 1, 2: 0, 8: 0, 10: 0, 11: 0, 13: 0, 18: -1, 24: 1, 25: 1}
+#: PARDISO's settings (1-based iparm): our own (1); the minimum degree ordering (2 = 0); no
+#: iterative refinement (8) and no pivot perturbation (10) or scaling (11, 13), which a positive
+#: definite system does not need; the parallel solve (25); PARDISO's count of the factor's
+#: non-zeros (18 < 0).
+_PARDISO_IPARM = {1: 1, 2: 0, 8: 0, 10: 0, 11: 0, 13: 0, 18: -1, 25: 1}
+#: The factorisation (iparm 24) for a factor solved with a few times (``many_solves=False``) or
+#: many (True), measured on the sphere network's biharmonic system at 10k / 40k unknowns
+#: (``benchmarks/bench_factorize.py``): the classic one analyses in 0.018 / 0.10 s; the
+#: two-level one (24 = 1) orders for less fill (776k against 974k non-zeros at 10k), which
+#: costs 0.039 / 0.28 s of analysis but halves the back-substitution of three right-hand sides
+#: (2.3 against 4.4 ms; 9.9 against 27 ms), what re-solves for new normals are made of.
+_FACTORISATION = {False: 0, True: 1}
 #: How many numeric factors one analysis serves (PARDISO's ``maxfct``).
 _MAX_FACTORS = 4
 _SPD = 2  # PARDISO's mtype: real symmetric positive definite
@@ -80,15 +83,15 @@ class _PardisoAnalysis:
     triangle of an ``(n,n)`` SPD matrix, CSR, sorted), shared by up to ``_MAX_FACTORS`` numeric
     factors, each in its own slot (PARDISO's ``mnum``)."""
 
-    def __init__(self, upper: sp.csr_matrix):
-        self.n = upper.shape[0]
+    def __init__(self, upper: sp.csr_matrix, many_solves: bool):
+        self.n, self.many_solves = upper.shape[0], many_solves
         self.indptr, self.indices = upper.indptr, upper.indices
         # PARDISO indexes from 1
         self._ia = (upper.indptr + 1).astype(np.int32)
         self._ja = (upper.indices + 1).astype(np.int32)
         self._pt = np.zeros(64, dtype=np.int64)
         self.iparm = np.zeros(64, dtype=np.int32)
-        for k, v in _PARDISO_IPARM.items():
+        for k, v in {**_PARDISO_IPARM, 24: _FACTORISATION[many_solves]}.items():
             self.iparm[k - 1] = v
         self._free = list(range(_MAX_FACTORS, 0, -1))
         self._lock = threading.Lock()  # one PARDISO handle: one call at a time
@@ -164,14 +167,17 @@ class CholeskyFactor:
     """The factor of a sparse SPD matrix ``A (n,n)``, registered under ``handle``.
 
     ``factorizer``: ``"pardiso"`` or ``"cholespy"`` (default: :data:`DEFAULT_FACTORIZER`).
-    A PARDISO factor shares the analysis of any live factor with the same pattern.
+    ``many_solves``: whether it will back-substitute often enough to be worth a costlier
+    analysis with faster solves (PARDISO's; see ``_FACTORISATION``). A PARDISO factor shares
+    the analysis of any live factor with the same pattern and ``many_solves``.
     Keep this object alive as long as traced code may use its handle: the registry holds it
     weakly, so that a factor is freed with the model that made it.
     """
 
-    def __init__(self, A: sp.spmatrix, factorizer: str | None = None):
+    def __init__(self, A: sp.spmatrix, factorizer: str | None = None, many_solves: bool = False):
         self.factorizer = factorizer or DEFAULT_FACTORIZER
         self.n = A.shape[0]
+        self.A = sp.csr_matrix(A)
         if self.factorizer == "pardiso":
             if pypardiso is None:
                 raise OptionError("the pardiso factoriser needs pypardiso (MKL, x86-64 only); "
@@ -180,12 +186,12 @@ class CholeskyFactor:
             self._data = np.ascontiguousarray(upper.data, dtype=np.float64)
             self._slot = None
             for analysis in list(_ANALYSES):
-                if analysis.same_pattern(upper):
+                if analysis.many_solves == many_solves and analysis.same_pattern(upper):
                     self._slot = analysis.factorize(self._data)
                     if self._slot is not None:
                         break
             if self._slot is None:
-                analysis = _PardisoAnalysis(upper)
+                analysis = _PardisoAnalysis(upper, many_solves)
                 _ANALYSES.add(analysis)
                 self._slot = analysis.factorize(self._data)
             self.analysis = analysis
@@ -215,20 +221,36 @@ class CholeskyFactor:
             self.analysis.release(self._slot)
 
 
-def _host_solve(handle, b):
-    """``b (..., n, d)`` with any leading batch axes (from vmap) -> ``A^-1 b``, same shape."""
-    factor = _FACTORS.get(int(np.ravel(handle)[0]))
-    if factor is None:
-        raise SolveError("a direct solver's factor was freed while still in use; keep the model "
-                         "(or the function made by normals_to_vertices) alive while you call it")
-    b = np.asarray(b)
-    n = b.shape[-2]
-    cols = np.moveaxis(b, -2, 0).reshape(n, -1)
-    x = factor.solve(cols).reshape((n,) + b.shape[:-2] + b.shape[-1:])
-    return np.moveaxis(x, 0, -2)
+def _on_host(apply):
+    """A host function of ``(handle, b (..., n, d))``, any leading batch axes (from vmap), that
+    applies ``apply(factor, B (n,k))`` to all columns at once; same shape out."""
+
+    def host(handle, b):
+        factor = _FACTORS.get(int(np.ravel(handle)[0]))
+        if factor is None:
+            raise SolveError("a direct solver's factor was freed while still in use; keep the "
+                             "model (or the function made by normals_to_vertices) alive while "
+                             "you call it")
+        b = np.asarray(b)
+        n = b.shape[-2]
+        cols = np.moveaxis(b, -2, 0).reshape(n, -1)
+        x = np.asarray(apply(factor, cols)).reshape((n,) + b.shape[:-2] + b.shape[-1:])
+        return np.moveaxis(x, 0, -2)
+
+    return host
+
+
+_host_solve = _on_host(lambda factor, B: factor.solve(B))
+_host_matvec = _on_host(lambda factor, B: factor.A @ B)
 
 
 def direct_solve(handle: jax.Array, b: jax.Array) -> jax.Array:
     """``A^-1 b`` for ``b (n,d)`` by back-substitution with the factor ``handle``; vmap-able."""
     return jax.pure_callback(_host_solve, jax.ShapeDtypeStruct(b.shape, b.dtype), handle, b,
+                             vmap_method="expand_dims")
+
+
+def direct_matvec(handle: jax.Array, b: jax.Array) -> jax.Array:
+    """``A b`` for ``b (n,d)`` with the factored matrix of ``handle``; vmap-able."""
+    return jax.pure_callback(_host_matvec, jax.ShapeDtypeStruct(b.shape, b.dtype), handle, b,
                              vmap_method="expand_dims")
