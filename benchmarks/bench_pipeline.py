@@ -9,8 +9,8 @@ constraints, ``igl.harmonic(V, F, b, bc, k=2)`` in the same process, and the rat
 to it; the same with ``laplacian="planar"`` (one factorisation); a re-solve for new normals (the
 jit-compiled ``fn`` of ``normals_to_vertices``, warm); one gradient of a scalar of ``fn``; the
 ``cg`` path's iterations and time against ``direct``; and the process's peak memory. Each
-timing is the median of ``--runs`` runs, taken in turn (ours, planar, igl, re-solve, gradient,
-then again).
+timing is the median of ``--runs`` rounds, each running ours, planar, igl, and ``BURST``
+re-solves and gradients back to back (their median) in turn.
 
 Writes DIR/bench_pipeline.json, DIR/bench_pipeline.md (default benchmarks/results/) and
 paper_figs/bench_scaling.png (time against vertices, log-log).
@@ -19,6 +19,7 @@ paper_figs/bench_scaling.png (time against vertices, log-log).
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import resource
 import statistics
@@ -43,6 +44,8 @@ SHAPES = {
 }
 
 
+#: how many re-solves (and gradients) run back to back in each round
+BURST = 5
 #: the cg path is timed up to this size only: on this CPU it takes minutes beyond.
 CG_MAX_VERTICES = 50_000
 
@@ -65,24 +68,27 @@ def bench_one(shape: str, target: int, runs: int) -> dict:
     curvejax.surface(net, laplacian="planar")
     b = np.asarray(s.constrained)
     fn, n0 = curvejax.normals_to_vertices(net)
-    n1 = jnp.asarray(examples.perturb_normals(net, 5.0, seed=1).normals)
+    n1, n2 = (jnp.asarray(examples.perturb_normals(net, 5.0, seed=k).normals) for k in (1, 2))
     fn(n0).block_until_ready()
-    grad = jax.jit(jax.grad(lambda n: jnp.sum(fn(n)[:, 2] ** 2)))
-    grad(n0).block_until_ready()
+    # the model as an argument, as fn passes it: closed over, XLA would fold it as constants
+    grad = jax.jit(jax.grad(lambda n, model: jnp.sum(vertices_from_normals(model, n)[:, 2] ** 2)))
+    grad(n0, fn.model).block_until_ready()
     surfaces = []
     jobs = {
         "total": lambda: surfaces.append(curvejax.surface(net)) or surfaces[-1],
         "planar": lambda: curvejax.surface(net, laplacian="planar"),
         "igl": lambda: igl.harmonic(s.vertices, s.faces, b, s.vertices[b], 2),
-        "resolve": lambda: fn(n1),
-        "gradient": lambda: grad(n1),
+        "resolve": lambda: fn(next(normals)),
+        "gradient": lambda: grad(next(normals), fn.model),
     }
-    # One run of each in turn, so that the machine's drift over time (here up to 30%) moves the
-    # numerator and denominator of every ratio alike.
+    normals = itertools.cycle([n1, n2])
+    # Each job in turn, so that the machine's drift over time (here up to 30%) moves the
+    # numerator and denominator of every ratio alike; re-solves and gradients BURST times back
+    # to back with other normals each time, as in an optimisation loop.
     times = {k: [] for k in jobs}
     for _ in range(runs):
         for k, f in jobs.items():
-            times[k].append(_median_time(f, 1)[0])
+            times[k].append(_median_time(f, BURST if k in ("resolve", "gradient") else 1)[0])
     med = {k: statistics.median(v) for k, v in times.items()}
     total, planar, igl_time, resolve, gradient = (med[k] for k in jobs)
     stages = {k: statistics.median(x.timings[k] for x in surfaces) for k in surfaces[0].timings}

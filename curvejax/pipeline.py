@@ -82,7 +82,7 @@ class Model:
     ``normals``/``normal_B`` the propagation system of ``N*``; ``energy`` the final solve.
     """
 
-    S: jsparse.BCOO
+    S: jsparse.BCSR
     X_c: jax.Array
     V_star: jax.Array
     A_star: jax.Array
@@ -90,7 +90,7 @@ class Model:
     rim: jax.Array
     F: jax.Array
     normals: SPDSystem
-    normal_B: jsparse.BCOO
+    normal_B: jsparse.BCSR
     energy: EnergySystem
     curvature: str = field(metadata=dict(static=True))
     method: str = field(metadata=dict(static=True))

@@ -44,12 +44,12 @@ def split(Q: sp.spmatrix, c: int) -> tuple[sp.csr_matrix, sp.csr_matrix]:
 
 
 @jax.jit
-def propagate(system: SPDSystem, Q_fc: jsparse.BCOO, X_c: jax.Array) -> jax.Array:
+def propagate(system: SPDSystem, Q_fc: jsparse.BCSR, X_c: jax.Array) -> jax.Array:
     """``X (n,d)``: the biharmonic interpolant of the constraint values ``X_c (c,d)``."""
     X_f = solve(system, -(Q_fc @ X_c))
     return jnp.concatenate([X_c, X_f])
 
 
-def propagate_normals(system: SPDSystem, Q_fc: jsparse.BCOO, N_c: jax.Array) -> jax.Array:
+def propagate_normals(system: SPDSystem, Q_fc: jsparse.BCSR, N_c: jax.Array) -> jax.Array:
     """``N* (n,3)``: the biharmonic propagation of the unit curve normals ``N_c``, normalised."""
     return normalize(propagate(system, Q_fc, N_c))

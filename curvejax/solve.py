@@ -54,7 +54,7 @@ class EnergySystem:
     the first ``k`` vertices are known."""
 
     system: SPDSystem
-    G: jsparse.BCOO
+    G: jsparse.BCSR
     rhs0: jax.Array
     k: int = field(metadata=dict(static=True))
 

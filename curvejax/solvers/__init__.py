@@ -55,7 +55,7 @@ class SPDSystem:
     ``backend``, ``tol`` and ``max_steps`` are static.
     """
 
-    A: jsparse.BCOO | None
+    A: jsparse.BCSR | None
     d_inv: jax.Array
     mg: Multigrid | None
     handle: jax.Array

@@ -45,10 +45,10 @@ class Level:
     """One level: its matrix ``A``, damped inverse diagonal ``omega_dinv`` and the prolongation
     ``P`` to it from the next coarser level (``R = P^T``)."""
 
-    A: jsparse.BCOO
+    A: jsparse.BCSR
     omega_dinv: jax.Array
-    P: jsparse.BCOO
-    R: jsparse.BCOO
+    P: jsparse.BCSR
+    R: jsparse.BCSR
 
 
 @jax.tree_util.register_dataclass
