@@ -3,10 +3,11 @@
     python benchmarks/bench_factorize.py [--runs N] [--spacings H ...] [--out DIR]
 
 For the propagation matrix ``Q_ff = (L_s M^-1 L_s)_ff`` (planar weights) at several sizes:
-factorisation and back-substitution of three right-hand sides with cholespy, PARDISO (MKL,
-through pypardiso, with curvejax's settings and a reused instance) and SciPy's SuperLU, next to
-libigl's whole ``harmonic(k=2)`` on the same mesh; also conjugate gradients on the second matrix
-(weights from ``V*``) preconditioned by the first matrix's factor, against factorising it.
+factorisation and back-substitution of three right-hand sides with cholespy, PARDISO (MKL, with
+curvejax's settings: the classic factorisation, and the two-level one that ``many_solves``
+picks) and SciPy's SuperLU, next to libigl's whole ``harmonic(k=2)`` on the same mesh; for the
+second matrix (weights from ``V*``, same pattern) a PARDISO factor sharing the first's analysis,
+against conjugate gradients preconditioned by the first matrix's factor.
 The medians of ``--runs`` runs go to DIR/bench_factorize.md (default benchmarks/results/).
 This is the measurement behind ``solvers/direct.py``'s choice of factoriser.
 """
@@ -51,11 +52,16 @@ def bench(h: float, runs: int) -> dict:
     A, B = split(biharmonic_matrix(*_operators(problem, problem.corners)), c)
     b = np.ascontiguousarray(-(B @ problem.X_c))
     row = dict(unknowns=A.shape[0])
-    factorizers = [f for f in direct.FACTORIZERS if f != "pardiso" or direct.pypardiso is not None]
-    for name in factorizers:
-        direct.CholeskyFactor(A, name)  # warm: PARDISO's instance pool, libraries loaded
-        row[f"{name} factor"], f = _median(lambda: direct.CholeskyFactor(A, name), runs)
-        row[f"{name} solve3"], _ = _median(lambda: f.solve(b), runs)
+    configs = [("cholespy", "cholespy", False)]
+    if direct.pypardiso is not None:
+        configs += [("pardiso", "pardiso", False), ("pardiso many", "pardiso", True)]
+    for label, name, many in configs:
+        direct.CholeskyFactor(A, name, many)  # warm: libraries loaded
+        # each factor freed at once, so that none shares a live one's analysis
+        row[f"{label} factor"], _ = _median(lambda: direct.CholeskyFactor(A, name, many) and None, runs)
+        f = direct.CholeskyFactor(A, name, many)
+        row[f"{label} solve3"], _ = _median(lambda: f.solve(b), runs)
+        del f
     row["splu factor"], lu = _median(lambda: sla.splu(A.tocsc()), runs)
     row["splu solve3"], _ = _median(lambda: lu.solve(b), runs)
     V0 = disc.tessellation.V0
@@ -66,7 +72,8 @@ def bench(h: float, runs: int) -> dict:
     V_star = np.vstack([problem.X_c, first.solve(b)])
     A2, B2 = split(biharmonic_matrix(*_operators(problem, V_star[problem.F])), c)
     b2 = -(B2 @ problem.X_c)
-    row["second: factor"], _ = _median(lambda: direct.CholeskyFactor(A2), runs)
+    # (first alive: the second shares its analysis)
+    row["second: factor"], _ = _median(lambda: direct.CholeskyFactor(A2) and None, runs)
     steps = []
     P = sla.LinearOperator(A2.shape, matvec=first.solve)
 
