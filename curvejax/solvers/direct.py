@@ -7,14 +7,17 @@ right-hand sides at once is a few milliseconds.
 
 A sparse Cholesky factorisation has two parts: the *analysis* (a fill-reducing ordering and the
 symbolic factorisation), which depends only on where the non-zeros are, and the *numeric*
-factorisation. The analysis is the larger part here (10k unknowns: 0.020 s against 0.010 s),
-and the pipeline's two biharmonic matrices, with planar and with ``V*`` weights, share one
-pattern: so PARDISO factors of the same pattern share one analysis (PARDISO's ``maxfct``), the
-second matrix costing a numeric factorisation only.
+factorisation. The analysis is the larger part here, and the pipeline's two biharmonic
+matrices, with planar and with ``V*`` weights, share one pattern: so PARDISO factors of the same
+pattern share one analysis (PARDISO's ``maxfct``), the second matrix costing a numeric
+factorisation only (sphere network, 10k / 20k / 39k unknowns: 0.015 / 0.035 / 0.116 s against
+0.035 / 0.082 / 0.197 s for the first).
 
-The factoriser is chosen by measurement (``benchmarks/bench_factorize.py``, 2 cores, medians):
-MKL's PARDISO (through pypardiso's MKL, with the settings below) against cholespy and SciPy's
-SuperLU; MKL exists for x86-64 only, elsewhere cholespy serves.
+The factoriser is chosen by measurement (``benchmarks/bench_factorize.py``, 2 cores, medians,
+same sizes): MKL's PARDISO (through pypardiso's MKL, with the settings below) factorises in
+0.035 / 0.082 / 0.197 s, cholespy in 0.124 / 0.299 / 0.991 s, SciPy's SuperLU in
+0.250 / 0.671 / 2.011 s (libigl's whole ``harmonic``: 0.157 / 0.389 / 1.291 s). MKL exists for
+x86-64 only; elsewhere cholespy serves.
 """
 
 from __future__ import annotations
@@ -50,11 +53,12 @@ _IDS = itertools.count()
 #: non-zeros (18 < 0).
 _PARDISO_IPARM = {1: 1, 2: 0, 8: 0, 10: 0, 11: 0, 13: 0, 18: -1, 25: 1}
 #: The factorisation (iparm 24) for a factor solved with a few times (``many_solves=False``) or
-#: many (True), measured on the sphere network's biharmonic system at 10k / 40k unknowns
-#: (``benchmarks/bench_factorize.py``): the classic one analyses in 0.018 / 0.10 s; the
-#: two-level one (24 = 1) orders for less fill (776k against 974k non-zeros at 10k), which
-#: costs 0.039 / 0.28 s of analysis but halves the back-substitution of three right-hand sides
-#: (2.3 against 4.4 ms; 9.9 against 27 ms), what re-solves for new normals are made of.
+#: many (True), measured on the sphere network's biharmonic system at 10k / 20k / 39k unknowns
+#: (``benchmarks/bench_factorize.py``): the classic one factorises in 0.035 / 0.082 / 0.197 s;
+#: the two-level one (24 = 1) orders for less fill (776k against 974k non-zeros at 10k), which
+#: costs more analysis (0.058 / 0.122 / 0.271 s in all) but speeds up the back-substitution of
+#: three right-hand sides, what re-solves for new normals are made of (2.1 / 4.4 / 15 ms
+#: against 4.4 / 9.8 / 22 ms).
 _FACTORISATION = {False: 0, True: 1}
 #: How many numeric factors one analysis serves (PARDISO's ``maxfct``).
 _MAX_FACTORS = 4
