@@ -173,6 +173,7 @@ def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
     keep: list = []
     make = lambda A, factors: spd_system(A, backend, keep, factors=factors,  # noqa: E731
                                          many_solves=many_solves)
+    cg = backend == "cg"  # only cg's preconditioner needs the factors (L, d) of Q = L diag(d) L
     timings = {}
     c, n = len(problem.X_c), problem.n
     F = jnp.asarray(problem.F)
@@ -184,7 +185,7 @@ def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
     Q1 = biharmonic_matrix(L1, M1)
     Q1_ff, Q1_fc = split(Q1, c)
     clock("operators")
-    sys1 = make(Q1_ff, (-L1[c:, c:], 1.0 / M1[c:]))
+    sys1 = make(Q1_ff, (-L1[c:, c:], 1.0 / M1[c:]) if cg else None)
     clock("factorize")
     B1 = from_scipy(Q1_fc)
     V_star = propagate(sys1, B1, X_c)
@@ -196,7 +197,7 @@ def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
         Q2 = biharmonic_matrix(L2, M2)
         Q2_ff, Q2_fc = split(Q2, c)
         clock("operators")
-        sys2, B2 = make(Q2_ff, (-L2[c:, c:], 1.0 / M2[c:])), from_scipy(Q2_fc)
+        sys2, B2 = make(Q2_ff, (-L2[c:, c:], 1.0 / M2[c:]) if cg else None), from_scipy(Q2_fc)
         clock("factorize")
     else:
         M2 = np.asarray(voronoi_areas(V_star[F], F, n))
@@ -208,13 +209,13 @@ def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
     if method == "ours":
         # (with area weights the energy's matrix is the propagation matrix Q2)
         Q, G, d = energy_matrices(L2, M2, energy, components, biharmonic=Q2)
-        factors = (L2, d)  # Q = L2 diag(d) L2, for cg's preconditioner
+        factors = (L2, d) if cg else None  # Q = L2 diag(d) L2
         # with area weights and hard constraints the final matrix is the propagation matrix
         same = sys2 if energy == "area" and soft_weight is None else None
     else:
         # the baselines take the first (planar) weights, like V*, which "biharmonic" then is
         Q, G = baseline_matrices(method, L1, M1, biharmonic=Q1)
-        factors = (L1, 1.0 / M1) if method == "biharmonic" else None
+        factors = (L1, 1.0 / M1) if cg and method == "biharmonic" else None
         same = sys1 if method in ("biharmonic",) + HOST_BASELINES else None
     if soft_weight is None:
         k, w = c, None
