@@ -25,7 +25,7 @@ from .operators import LaplacianPattern, from_scipy, laplacian_and_areas, vorono
 from .propagate import biharmonic_matrix, propagate, propagate_normals, split
 from .resample import Resampling, resample
 from .solve import ENERGIES, EnergySystem, energy_matrices, energy_system, soft_weights, solve_positions
-from .solvers import BACKENDS, SPDSystem, check_converged, default_backend, spd_system
+from .solvers import BACKENDS, SPDSystem, check_converged, default_backend, spd_system, unknown_factors
 from .tessellate import Tessellation, tessellate
 
 
@@ -185,7 +185,7 @@ def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
     Q1 = biharmonic_matrix(L1, M1)
     Q1_ff, Q1_fc = split(Q1, c)
     clock("operators")
-    sys1 = make(Q1_ff, (-L1[c:, c:], 1.0 / M1[c:]) if cg else None)
+    sys1 = make(Q1_ff, unknown_factors(L1, 1.0 / M1, c) if cg else None)
     clock("factorize")
     B1 = from_scipy(Q1_fc)
     V_star = propagate(sys1, B1, X_c)
@@ -197,7 +197,7 @@ def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
         Q2 = biharmonic_matrix(L2, M2)
         Q2_ff, Q2_fc = split(Q2, c)
         clock("operators")
-        sys2, B2 = make(Q2_ff, (-L2[c:, c:], 1.0 / M2[c:]) if cg else None), from_scipy(Q2_fc)
+        sys2, B2 = make(Q2_ff, unknown_factors(L2, 1.0 / M2, c) if cg else None), from_scipy(Q2_fc)
         clock("factorize")
     else:
         M2 = np.asarray(voronoi_areas(V_star[F], F, n))
@@ -207,10 +207,10 @@ def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
     # Each connected component is surfaced as it would be alone: scales are per component.
     components = pattern.components()
     if method == "ours":
-        # (with area weights the energy's matrix is the propagation matrix Q2)
         Q, G, d = energy_matrices(L2, M2, energy, components, biharmonic=Q2)
         factors = (L2, d) if cg else None  # Q = L2 diag(d) L2
-        # with area weights and hard constraints the final matrix is the propagation matrix
+        # with area weights the energy's matrix is the propagation matrix Q2, and with hard
+        # constraints so is the final system
         same = sys2 if energy == "area" and soft_weight is None else None
     else:
         # the baselines take the first (planar) weights, like V*, which "biharmonic" then is

@@ -41,7 +41,7 @@ from jax.experimental import sparse as jsparse
 
 from .errors import OptionError
 from .operators import from_scipy, scale_rows, sorted_symmetric
-from .solvers import SPDSystem, solve
+from .solvers import SPDSystem, solve, unknown_factors
 
 ENERGIES = ("area", "uniform")
 
@@ -117,8 +117,7 @@ def energy_system(Q: sp.spmatrix, G: sp.spmatrix, X_c: np.ndarray, k: int, w: np
             pad[: len(w) - k] = w[k:]
             A = A + sp.diags(pad)
         if factors is not None:
-            L, d = factors
-            factors = (-sp.csr_matrix(L)[k:, k:], d[k:])
+            factors = unknown_factors(*factors, k)
         system = make_system(sp.csr_matrix(A), factors)
     if w is not None:
         rhs0[: len(w) - k] = w[k:, None] * X_c[k:]

@@ -49,9 +49,10 @@ class SPDSystem:
 
     ``A``: the matrix as a JAX sparse matrix, for ``cg``'s products; None for ``direct``, whose
     products (which ``custom_linear_solve`` traces but, the matrix being constant, never runs)
-    go to the factor's host copy. ``handle``: the Cholesky factor's handle (``direct``). For ``cg``, the preconditioner: with
-    ``A ~ L diag(d) L`` known, ``mg`` a V-cycle for ``L`` and ``d_inv (u,)`` (see
-    ``multigrid.py``); otherwise Jacobi, ``d_inv`` the inverse diagonal of ``A`` and no ``mg``.
+    go to the factor's host copy. ``handle``: the Cholesky factor's handle (``direct``). For
+    ``cg``, the preconditioner: with ``A ~ L diag(d) L`` known, ``mg`` a V-cycle for ``L`` and
+    ``d_inv (u,)`` (see ``multigrid.py``); otherwise Jacobi, ``d_inv`` the inverse diagonal of
+    ``A`` and no ``mg``.
     ``backend``, ``tol`` and ``max_steps`` are static.
     """
 
@@ -96,6 +97,20 @@ def spd_system(A: sp.spmatrix, backend: str, keep: list, tol: float = CG_TOL,
     )
 
 
+def unknown_factors(L: sp.spmatrix, d: np.ndarray, k: int) -> tuple[sp.csr_matrix, np.ndarray]:
+    """The ``factors`` argument of :func:`spd_system` for the unknowns ``k..`` of
+    ``Q = L_s diag(d) L_s``: the SPD block ``-L_s[k:, k:]`` and ``d[k:]``, for the cotangent
+    matrix ``L_s (n,n)`` (negative semidefinite) and ``d (n,)``."""
+    return -sp.csr_matrix(L)[k:, k:], np.asarray(d)[k:]
+
+
+def _matvec(system: SPDSystem):
+    """``x -> A x``: JAX's sparse product (``cg``), or the host's through a callback (``direct``)."""
+    if system.backend == "direct":
+        return lambda x: direct_matvec(system.handle, x)
+    return lambda x: system.A @ x
+
+
 def precondition(system: SPDSystem, r: jax.Array) -> jax.Array:
     """The ``cg`` preconditioner applied to ``r (u,d)``: ``~ A^-1 r``."""
     if system.mg is None:
@@ -105,10 +120,7 @@ def precondition(system: SPDSystem, r: jax.Array) -> jax.Array:
 
 def solve(system: SPDSystem, b: jax.Array, x0: jax.Array | None = None) -> jax.Array:
     """``A^-1 b`` for ``b (u,d)``; ``x0`` warm-starts CG (the direct solver ignores it)."""
-    if system.backend == "direct":
-        matvec = lambda x: direct_matvec(system.handle, x)  # noqa: E731
-    else:
-        matvec = lambda x: system.A @ x  # noqa: E731
+    matvec = _matvec(system)
 
     def inverse(_, r):
         if system.backend == "direct":
@@ -123,13 +135,13 @@ def solve(system: SPDSystem, b: jax.Array, x0: jax.Array | None = None) -> jax.A
 def cg_iterations(system: SPDSystem, b: jax.Array, x0: jax.Array | None = None):
     """``(x, steps)``: one CG solve of ``A x = b`` that also reports its iteration count (for
     benchmarks; not differentiable)."""
-    return cg_solve(lambda x: system.A @ x, lambda v: precondition(system, v), b, x0, system.tol,
+    return cg_solve(_matvec(system), lambda v: precondition(system, v), b, x0, system.tol,
                     system.max_steps)
 
 
 def relative_residual(system: SPDSystem, x: jax.Array, b: jax.Array) -> float:
     """``|A x - b| / |b|`` (Frobenius), for checking a solve after the fact."""
-    r = system.A @ x - b
+    r = _matvec(system)(x) - b
     return float(jnp.linalg.norm(r) / jnp.maximum(jnp.linalg.norm(b), 1e-300))
 
 
@@ -145,8 +157,7 @@ def check_converged(system: SPDSystem, x, b, what: str, bound: float = 1e-6) -> 
         return 0.0
     res = relative_residual(system, x, b() if callable(b) else b)
     if not np.isfinite(res) or res > bound:
-        hint = (f"CG stopped at its limit of {system.max_steps} iterations; use solver='direct', "
-                "or a coarser spacing" if system.backend == "cg" else
-                "the matrix may be singular: check for degenerate triangles or patches")
-        raise SolveError(f"the {what} solve did not converge (relative residual {res:.3g}); {hint}")
+        raise SolveError(f"the {what} solve did not converge (relative residual {res:.3g}); CG "
+                         f"stopped at its limit of {system.max_steps} iterations; use "
+                         "solver='direct', or a coarser spacing")
     return res
