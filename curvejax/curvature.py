@@ -41,16 +41,14 @@ from functools import partial
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.custom_derivatives import SymbolicZero
 
+from .autodiff import linear_map
 from .errors import OptionError
+from .geometry import cross, dot, norm, normalize, project_out, scale
 from .operators import LaplacianPattern, cotangent_laplacian, voronoi_areas
 
 CURVATURES = ("signed", "norm")
-
-
-def normalize(X: jax.Array) -> jax.Array:
-    """Rows of ``X (k,3)`` scaled to unit length."""
-    return X / jnp.linalg.norm(X, axis=-1, keepdims=True)
 
 
 @partial(jax.jit, static_argnames=("n",))
@@ -76,25 +74,94 @@ def opposite_edges(V: jax.Array, F: jax.Array, A: jax.Array) -> jax.Array:
 def mean_curvature_vectors_on(E: jax.Array, N: jax.Array, F: jax.Array, n: int) -> jax.Array:
     """``hvec (n,3)`` of formula (1) (halved) from ``E = opposite_edges(V, F, A)`` and unit
     vertex normals ``N (n,3)``."""
-    m = normalize(N[F].sum(1))  # (m,3) the face's average normal
-    contrib = jnp.cross(m[:, None, :], E)
+    return _corner_sum(E, normalize(_face_sums(N, F)), F, n)
+
+
+def _face_sums(N: jax.Array, F: jax.Array) -> jax.Array:
+    """``(m,3)``: the sum of each face's three vertex normals."""
+    X = N[F]
+    return X[:, 0] + X[:, 1] + X[:, 2]
+
+
+def _corner_sum(E: jax.Array, M: jax.Array, F: jax.Array, n: int) -> jax.Array:
+    """``(n,3)``: at each vertex, the sum over its faces ``f`` of ``M_f x E_f`` (its corner's)."""
+    contrib = cross(M[:, None, :], E)
     return jax.ops.segment_sum(contrib.reshape(-1, 3), F.ravel(), num_segments=n)
 
 
 def curvature_targets(hvec: jax.Array, N: jax.Array, curvature: str, rim: jax.Array) -> jax.Array:
     """``H (n,3)``, the mean curvature vectors energy (2) aims for: ``h n*`` with the scalar
     ``h`` of ``curvature``, and ``hvec`` itself on the open-boundary vertices ``rim (n,)``."""
-    H = scalar_curvature(hvec, N, curvature)[:, None] * N
-    return jnp.where(rim[:, None], hvec, H)
+    return _targets(hvec, scalar_curvature(hvec, N, curvature), N, rim)
+
+
+def _targets(hvec, h, N, rim):
+    return jnp.where(rim[:, None], hvec, scale(h, N))
 
 
 def scalar_curvature(hvec: jax.Array, N: jax.Array, curvature: str) -> jax.Array:
     """``h (n,)`` from ``hvec (n,3)`` and normals ``N (n,3)``: signed ``hvec . n`` or ``|hvec|``."""
     if curvature == "signed":
-        return jnp.sum(hvec * N, -1)
+        return dot(hvec, N)
     if curvature == "norm":
-        return jnp.linalg.norm(hvec, axis=-1)
+        return norm(hvec)
     raise OptionError(f"unknown curvature {curvature!r}; choose one of {CURVATURES}")
+
+
+@partial(jax.custom_jvp, nondiff_argnums=(4,))
+def curvature_targets_on(E: jax.Array, N: jax.Array, F: jax.Array, rim: jax.Array,
+                         curvature: str) -> jax.Array:
+    """``H (n,3)``: :func:`curvature_targets` of formula (1) on ``E = opposite_edges(V, F, A)``
+    with unit normals ``N (n,3)``, as a function of ``N`` whose derivative is written out
+    (``autodiff.py``; on the 10k-vertex torus JAX's own reverse pass of it took 3 ms with
+    YNNPACK's reductions, 2.5x its forward pass). Differentiable in ``N`` only."""
+    n = N.shape[0]
+    return curvature_targets(mean_curvature_vectors_on(E, N, F, n), N, curvature, rim)
+
+
+def _curvature_targets_jvp(curvature, primals, tangents):
+    E, N, F, rim = primals
+    if not all(isinstance(t, SymbolicZero) for t in (tangents[0], tangents[2], tangents[3])):
+        raise NotImplementedError("curvature targets are differentiable in the normals only, "
+                                  "not in the positions or areas that E holds")
+    dN = tangents[1]
+    if isinstance(dN, SymbolicZero):
+        dN = jnp.zeros_like(N)
+    n, signed = N.shape[0], curvature == "signed"
+    s = _face_sums(N, F)
+    inv = 1.0 / norm(s)
+    M = scale(inv, s)  # the faces' unit average normals
+    hvec = _corner_sum(E, M, F, n)
+    h = scalar_curvature(hvec, N, curvature)
+    H = _targets(hvec, h, N, rim)
+    inner = ~rim[:, None]
+    safe_h = jnp.where(h > 0, h, 1.0)
+
+    def tangent(T):  # dH for dN = T
+        dM = scale(inv, project_out(M, _face_sums(T, F)))
+        dhvec = _corner_sum(E, dM, F, n)
+        dh = dot(dhvec, N) + dot(hvec, T) if signed else jnp.where(h > 0, dot(hvec, dhvec) / safe_h, 0.0)
+        return jnp.where(inner, scale(dh, N) + scale(h, T), dhvec)
+
+    def transpose(G):  # dN^T for dH^T = G
+        a = jnp.where(rim, 0.0, dot(N, G))  # the cotangent of h
+        bar_N = jnp.where(inner, scale(h, G), 0.0)
+        if signed:
+            bar_N = bar_N + scale(a, hvec)
+            bar_hvec = scale(a, N)
+        else:
+            bar_hvec = scale(jnp.where(h > 0, a / safe_h, 0.0), hvec)
+        bar_hvec = jnp.where(inner, bar_hvec, G)
+        # (dM x E) . g = dM . (E x g), summed over the face's corners
+        C = cross(E, bar_hvec[F])
+        bar_M = C[:, 0] + C[:, 1] + C[:, 2]
+        bar_s = scale(inv, project_out(M, bar_M))
+        return bar_N + jax.ops.segment_sum(jnp.repeat(bar_s, 3, axis=0), F.ravel(), num_segments=n)
+
+    return H, linear_map(tangent, transpose, dN, n)
+
+
+curvature_targets_on.defjvp(_curvature_targets_jvp, symbolic_zeros=True)
 
 
 def cotan_mean_curvature_vectors(V, F) -> jax.Array:

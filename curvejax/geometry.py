@@ -1,8 +1,13 @@
-"""Small vector helpers shared by several stages (numpy)."""
+"""Small vector helpers shared by several stages: a tangent frame (numpy); dot products and
+unit vectors (JAX), the latter with its derivative written out (``autodiff.py``)."""
 
 from __future__ import annotations
 
+import jax
+import jax.numpy as jnp
 import numpy as np
+
+from .autodiff import linear_map
 
 
 def tangent_basis(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -15,3 +20,50 @@ def tangent_basis(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     e1 = np.cross(helper, n)
     e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
     return e1, np.cross(n, e1)
+
+
+# -- JAX: 3-vectors along the last axis, component by component (slices, not reductions over
+# -- a length-3 axis: see autodiff.py)
+
+def dot(u: jax.Array, v: jax.Array) -> jax.Array:
+    """``u . v (...)`` for ``u, v (...,3)``."""
+    return u[..., 0] * v[..., 0] + u[..., 1] * v[..., 1] + u[..., 2] * v[..., 2]
+
+
+def cross(u: jax.Array, v: jax.Array) -> jax.Array:
+    """``u x v (...,3)`` for ``u, v (...,3)`` (broadcast), component by component: ``jnp.cross``
+    moves the vector axis first and back, two copies of strided data."""
+    return jnp.stack([u[..., 1] * v[..., 2] - u[..., 2] * v[..., 1],
+                      u[..., 2] * v[..., 0] - u[..., 0] * v[..., 2],
+                      u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]], -1)
+
+
+def scale(s: jax.Array, X: jax.Array) -> jax.Array:
+    """``s X (...,3)``: each vector of ``X (...,3)`` times its scalar in ``s (...)``."""
+    return X * s[..., None]
+
+
+def norm(X: jax.Array) -> jax.Array:
+    """``|X| (...)`` for ``X (...,3)``."""
+    return jnp.sqrt(dot(X, X))
+
+
+def project_out(U: jax.Array, T: jax.Array) -> jax.Array:
+    """``T - (U . T) U (...,3)``: ``T`` less its part along the unit vectors ``U (...,3)``."""
+    return T - scale(dot(U, T), U)
+
+
+@jax.custom_jvp
+def normalize(X: jax.Array) -> jax.Array:
+    """The rows of ``X (k,3)`` scaled to unit length."""
+    return scale(1.0 / norm(X), X)
+
+
+@normalize.defjvp
+def _normalize_jvp(primals, tangents):
+    # d(x/|x|) = (I - u u^T) dx / |x|, symmetric: its own transpose
+    (X,), (dX,) = primals, tangents
+    inv = 1.0 / norm(X)
+    U = scale(inv, X)
+    tangent = lambda T: scale(inv, project_out(U, T))  # noqa: E731
+    return U, linear_map(tangent, tangent, dX, X.shape[0])

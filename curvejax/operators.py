@@ -24,6 +24,8 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 from jax.experimental import sparse as jsparse
 
+from .autodiff import linear_map
+
 # Corner i's angle is opposite the edge (j, k).
 _NEXT = np.array([1, 2, 0])
 _PREV = np.array([2, 0, 1])
@@ -206,6 +208,25 @@ def to_scipy(A) -> sp.csr_matrix:
                              shape=A.shape)
     idx = np.asarray(A.indices)
     return sp.csr_matrix((np.asarray(A.data), (idx[:, 0], idx[:, 1])), shape=A.shape)
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class SparseMap:
+    """A constant sparse matrix ``M (p,q)`` as a linear map ``x (q,d) -> M x``, its transpose
+    ``MT`` stored for the reverse pass: JAX transposes a BCSR product by rebuilding the row
+    indices and scattering, at three times the product's cost (the resampling matrix of
+    Table 1's sphere: 1.5 against 0.45 ms)."""
+
+    M: jsparse.BCSR
+    MT: jsparse.BCSR
+
+    @classmethod
+    def of(cls, A: sp.spmatrix) -> "SparseMap":
+        return cls(from_scipy(A), from_scipy(sp.csr_matrix(A).T))
+
+    def __matmul__(self, x: jax.Array) -> jax.Array:
+        return linear_map(lambda v: self.M @ v, lambda w: self.MT @ w, x, self.M.shape[0])
 
 
 def from_scipy(A: sp.spmatrix) -> jsparse.BCSR:

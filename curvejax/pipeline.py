@@ -14,18 +14,19 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import scipy.sparse as sp
-from jax.experimental import sparse as jsparse
 
 from .baselines import BASELINES, HOST_BASELINES, baseline_matrices, method4
-from .curvature import CURVATURES, curvature_targets, mean_curvature_vectors_on, normalize, opposite_edges
+from .curvature import CURVATURES, curvature_targets_on, opposite_edges
+from .geometry import normalize
 from .cycles import Cycles, find_cycles
 from .errors import NetworkError, OptionError, SolveError
 from .network import CurveNetwork
-from .operators import LaplacianPattern, from_scipy, laplacian_and_areas, voronoi_areas
+from .operators import LaplacianPattern, SparseMap, laplacian_and_areas, voronoi_areas
 from .propagate import biharmonic_matrix, propagate, propagate_normals, split
 from .resample import Resampling, resample
 from .solve import ENERGIES, EnergySystem, energy_matrices, energy_system, soft_weights, solve_positions
-from .solvers import BACKENDS, SPDSystem, check_converged, default_backend, spd_system, unknown_factors
+from .solvers import (BACKENDS, SolvedProduct, default_backend, residual_check, solved_product, spd_system,
+                      unknown_factors)
 from .tessellate import Tessellation, tessellate
 
 
@@ -79,18 +80,17 @@ class Model:
     ``X_c (c,3)``; ``V_star (n,3)`` the propagated positions; ``A_star (n,)`` their Voronoi
     areas; ``E_star (m,3,3)`` the faces' edges that formula (1) takes from them
     (``curvature.opposite_edges``); ``rim (n,)`` marks the vertices on the mesh's open boundary;
-    ``normals``/``normal_B`` the propagation system of ``N*``; ``energy`` the final solve.
+    ``normals`` the propagation of ``N*`` (``propagate.propagate``); ``energy`` the final solve.
     """
 
-    S: jsparse.BCSR
+    S: SparseMap
     X_c: jax.Array
     V_star: jax.Array
     A_star: jax.Array
     E_star: jax.Array
     rim: jax.Array
     F: jax.Array
-    normals: SPDSystem
-    normal_B: jsparse.BCSR
+    normals: SolvedProduct
     energy: EnergySystem
     curvature: str = field(metadata=dict(static=True))
     method: str = field(metadata=dict(static=True))
@@ -100,16 +100,14 @@ class Model:
 def propagated_normals(model: Model, normals_in: jax.Array) -> jax.Array:
     """``N* (n,3)`` from the input normals ``(P,3)``: resampled, normalised, propagated."""
     N_c = normalize(model.S @ normals_in)
-    return propagate_normals(model.normals, model.normal_B, N_c)
+    return propagate_normals(model.normals, N_c)
 
 
 @jax.jit
 def curvature_target(model: Model, N_star: jax.Array) -> jax.Array:
     """``H (n,3)``: the mean curvature vectors of formula (1) on ``V*`` with normals ``N*`` that
-    energy (2) aims for (``curvature.curvature_targets``)."""
-    n = model.V_star.shape[0]
-    hvec = mean_curvature_vectors_on(model.E_star, N_star, model.F, n)
-    return curvature_targets(hvec, N_star, model.curvature, model.rim)
+    energy (2) aims for (``curvature.curvature_targets_on``)."""
+    return curvature_targets_on(model.E_star, N_star, model.F, model.rim, model.curvature)
 
 
 @jax.jit
@@ -187,9 +185,9 @@ def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
     clock("operators")
     sys1 = make(Q1_ff, unknown_factors(L1, 1.0 / M1, c) if cg else None)
     clock("factorize")
-    B1 = from_scipy(Q1_fc)
-    V_star = propagate(sys1, B1, X_c)
-    check_converged(sys1, V_star[c:], lambda: -(B1 @ X_c), "position propagation")
+    interpolant1 = solved_product(sys1, -Q1_fc, keep)
+    V_star = propagate(interpolant1, X_c)
+    residual_check(interpolant1, X_c, V_star[c:], "position propagation")
     clock("propagate")
 
     if laplacian == "initial":
@@ -197,11 +195,12 @@ def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
         Q2 = biharmonic_matrix(L2, M2)
         Q2_ff, Q2_fc = split(Q2, c)
         clock("operators")
-        sys2, B2 = make(Q2_ff, unknown_factors(L2, 1.0 / M2, c) if cg else None), from_scipy(Q2_fc)
+        sys2 = make(Q2_ff, unknown_factors(L2, 1.0 / M2, c) if cg else None)
+        interpolant2 = solved_product(sys2, -Q2_fc, keep)
         clock("factorize")
     else:
         M2 = np.asarray(voronoi_areas(V_star[F], F, n))
-        L2, Q2, sys2, B2 = L1, Q1, sys1, B1
+        L2, Q2, sys2, interpolant2 = L1, Q1, sys1, interpolant1
     A_star = jnp.asarray(M2)
 
     # Each connected component is surfaced as it would be alone: scales are per component.
@@ -223,10 +222,10 @@ def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
         k = problem.n_hard
         area = np.bincount(components, np.asarray(A_star))[components[:c]]
         w = soft_weights(problem.X_c, problem.constraint_edges, k, soft_weight, area)
-    es = energy_system(Q, G, problem.X_c, k, w, make, factors, system=same)
+    es = energy_system(Q, G, problem.X_c, k, w, make, factors, keep, system=same)
     clock("factorize")
-    model = Model(from_scipy(problem.S), X_c, V_star, A_star, opposite_edges(V_star, F, A_star),
-                  jnp.asarray(pattern.open_boundary()), F, sys2, B2, es, curvature, method)
+    model = Model(SparseMap.of(problem.S), X_c, V_star, A_star, opposite_edges(V_star, F, A_star),
+                  jnp.asarray(pattern.open_boundary()), F, interpolant2, es, curvature, method)
     return model, keep, timings
 
 
@@ -380,7 +379,7 @@ def _evaluate(model: Model, normals_in, timings: dict, problem: Problem | None =
 
 def _check_final(model: Model, H, V):
     es = model.energy
-    check_converged(es.system, V[es.k:], lambda: es.rhs0 - es.G @ H, "final")
+    residual_check(es.solution, H, V[es.k:], "final")
     if not np.isfinite(np.asarray(V)).all():
         raise SolveError("the surface has non-finite vertices; the mesh may have degenerate triangles")
 

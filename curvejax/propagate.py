@@ -8,7 +8,8 @@ positive definite system
     Q_ff X_f = -Q_fc X_c,
 
 the paper's row elimination, and also the minimiser of ``sum_v A_v |Delta x_v|^2``. The
-vertex order puts the ``c`` constrained vertices first, so ``X = [X_c; X_f]``.
+vertex order puts the ``c`` constrained vertices first, so ``X = [X_c; X_f]``, and
+``X_f = Q_ff^-1 (-Q_fc) X_c`` is a :class:`solvers.SolvedProduct`.
 """
 
 from __future__ import annotations
@@ -17,11 +18,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import scipy.sparse as sp
-from jax.experimental import sparse as jsparse
 
-from .curvature import normalize
+from .geometry import normalize
 from .operators import scale_rows, sorted_symmetric
-from .solvers import SPDSystem, solve
+from .solvers import SolvedProduct, apply_solved
 
 
 def biharmonic_matrix(L: sp.spmatrix, M: np.ndarray, power: int = 2) -> sp.csr_matrix:
@@ -44,12 +44,12 @@ def split(Q: sp.spmatrix, c: int) -> tuple[sp.csr_matrix, sp.csr_matrix]:
 
 
 @jax.jit
-def propagate(system: SPDSystem, Q_fc: jsparse.BCSR, X_c: jax.Array) -> jax.Array:
-    """``X (n,d)``: the biharmonic interpolant of the constraint values ``X_c (c,d)``."""
-    X_f = solve(system, -(Q_fc @ X_c))
-    return jnp.concatenate([X_c, X_f])
+def propagate(interpolant: SolvedProduct, X_c: jax.Array) -> jax.Array:
+    """``X (n,d)``: the biharmonic interpolant of the constraint values ``X_c (c,d)``;
+    ``interpolant`` the map ``Q_ff^-1 (-Q_fc)``."""
+    return jnp.concatenate([X_c, apply_solved(interpolant, X_c)])
 
 
-def propagate_normals(system: SPDSystem, Q_fc: jsparse.BCSR, N_c: jax.Array) -> jax.Array:
+def propagate_normals(interpolant: SolvedProduct, N_c: jax.Array) -> jax.Array:
     """``N* (n,3)``: the biharmonic propagation of the unit curve normals ``N_c``, normalised."""
-    return normalize(propagate(system, Q_fc, N_c))
+    return normalize(propagate(interpolant, N_c))

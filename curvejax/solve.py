@@ -37,11 +37,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import scipy.sparse as sp
-from jax.experimental import sparse as jsparse
 
 from .errors import OptionError
-from .operators import from_scipy, scale_rows, sorted_symmetric
-from .solvers import SPDSystem, solve, unknown_factors
+from .operators import scale_rows, sorted_symmetric
+from .solvers import SolvedProduct, SPDSystem, apply_solved, solved_product, unknown_factors
 
 ENERGIES = ("area", "uniform")
 
@@ -49,14 +48,16 @@ ENERGIES = ("area", "uniform")
 @jax.tree_util.register_dataclass
 @dataclass(frozen=True)
 class EnergySystem:
-    """The final solve: ``system`` for ``Q_UU + w' W``, ``G_U (u,n)`` and the part of the
-    right-hand side that the target ``H`` does not change, ``rhs0 = w' W V*_U - Q_UK V_K (u,3)``;
-    the first ``k`` vertices are known."""
+    """The final solve: ``solution`` maps the target ``H (n,3)`` to the unknowns
+    ``V_U = (Q_UU + w' W)^-1 (rhs0 - G_U H) (u,3)`` (a :class:`solvers.SolvedProduct` of
+    ``C = -G_U`` and ``r = rhs0 = w' W V*_U - Q_UK V_K``); the first ``k`` vertices are known."""
 
-    system: SPDSystem
-    G: jsparse.BCSR
-    rhs0: jax.Array
+    solution: SolvedProduct
     k: int = field(metadata=dict(static=True))
+
+    @property
+    def system(self) -> SPDSystem:
+        return self.solution.system
 
 
 def energy_matrices(L: sp.spmatrix, M: np.ndarray, energy: str, components: np.ndarray | None = None,
@@ -99,13 +100,14 @@ def soft_weights(X_c: np.ndarray, curve_edges: np.ndarray, k: int, soft_weight: 
 
 
 def energy_system(Q: sp.spmatrix, G: sp.spmatrix, X_c: np.ndarray, k: int, w: np.ndarray | None,
-                  make_system, factors, system: SPDSystem | None = None) -> EnergySystem:
+                  make_system, factors, keep: list, system: SPDSystem | None = None) -> EnergySystem:
     """Eliminate the first ``k`` vertices (known) from the energy ``Q, G``.
 
     ``w (c,)``: soft penalties of the curve vertices (None for hard constraints, ``k = c``).
     ``make_system(A, factors)`` prepares the SciPy matrix ``A`` for solving (see ``solvers``);
     ``factors = (L, d)`` with ``Q = L diag(d) L`` (the preconditioner of ``cg``; None: Jacobi).
-    ``system``: the prepared system of ``Q_UU`` when the caller has one (hard constraints).
+    ``system``: the prepared system of ``Q_UU`` when the caller has one (hard constraints);
+    ``keep`` as for :func:`solvers.solved_product`.
     """
     Q = sp.csr_matrix(Q)
     n = Q.shape[0]
@@ -122,10 +124,9 @@ def energy_system(Q: sp.spmatrix, G: sp.spmatrix, X_c: np.ndarray, k: int, w: np
     if w is not None:
         rhs0[: len(w) - k] = w[k:, None] * X_c[k:]
     rhs0 -= Q[k:, :k] @ X_c[:k]
-    return EnergySystem(system, from_scipy(G[k:]), jnp.asarray(rhs0), k)
+    return EnergySystem(solved_product(system, -sp.csr_matrix(G)[k:], keep, rhs0), k)
 
 
 def solve_positions(es: EnergySystem, X_c: jax.Array, H: jax.Array) -> jax.Array:
     """``V (n,3)`` minimising the energy with target ``H (n,3)`` and curve positions ``X_c``."""
-    V_U = solve(es.system, es.rhs0 - es.G @ H)
-    return jnp.concatenate([X_c[: es.k], V_U])
+    return jnp.concatenate([X_c[: es.k], apply_solved(es.solution, H)])

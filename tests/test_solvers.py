@@ -143,3 +143,55 @@ def test_direct_matvec_is_the_factored_matrix(biharmonic_block):
     B = np.random.default_rng(10).standard_normal((2, biharmonic_block.shape[0], 3))
     out = jax.vmap(lambda b: direct.direct_matvec(s.handle, b))(jnp.asarray(B))
     np.testing.assert_allclose(out, np.stack([biharmonic_block @ b for b in B]), rtol=1e-13, atol=1e-9)
+
+
+@pytest.fixture(scope="module")
+def biharmonic_split():
+    V, F = gp.icosphere(3)
+    L, M = laplacian_and_areas(V[F], F, len(V))
+    return split(biharmonic_matrix(L, M), 40)  # A (u,u), B (u,40)
+
+
+@pytest.mark.parametrize("backend", ["direct", "cg"])
+def test_solved_product_both_ways_and_batched(biharmonic_split, backend):
+    """``A^-1 (r + C x)`` and its derivatives against dense algebra: forward (value, JVP),
+    reverse (``C^T A^-1 w``), vmap, and the constant ``r`` kept out of the derivative."""
+    from curvejax.solvers import apply_solved, solved_product
+
+    A, C = biharmonic_split
+    keep = []
+    rng = np.random.default_rng(11)
+    u, q = C.shape
+    r = rng.standard_normal((u, 3))
+    p = solved_product(spd_system(A, backend, keep), -C, keep, r)
+    x, dx = (jnp.asarray(rng.standard_normal((q, 3))) for _ in range(2))
+    w = jnp.asarray(rng.standard_normal((u, 3)))
+    Ad, Cd = A.toarray(), C.toarray()
+    tol = 1e-9 if backend == "direct" else 1e-7
+    close = lambda a, b: np.abs(np.asarray(a) - b).max() <= tol * np.abs(b).max()  # noqa: E731
+    y, dy = jax.jvp(lambda x: apply_solved(p, x), (x,), (dx,))
+    assert close(y, np.linalg.solve(Ad, r - Cd @ np.asarray(x)))
+    assert close(dy, np.linalg.solve(Ad, -Cd @ np.asarray(dx)))
+    g = jax.jit(jax.grad(lambda x: jnp.sum(w * apply_solved(p, x))))(x)
+    assert close(g, -Cd.T @ np.linalg.solve(Ad, np.asarray(w)))
+    batched = jax.vmap(lambda x: apply_solved(p, x))(jnp.stack([x, dx]))
+    assert close(batched[1], np.linalg.solve(Ad, r - Cd @ np.asarray(dx)))
+
+
+def test_linear_map_uses_the_given_transpose():
+    """Reverse mode takes the transpose it is given (here on purpose twice the true one), forward
+    mode and vmap the map itself; a map from 3 to 5 rows and one from 5 to 3 (padding both ways)."""
+    from curvejax.autodiff import linear_map
+
+    rng = np.random.default_rng(12)
+    for rows, cols in ((5, 3), (3, 5)):
+        A = jnp.asarray(rng.standard_normal((rows, cols)))
+        f = lambda x: linear_map(lambda v: A @ v, lambda w: 2 * A.T @ w, x, rows)  # noqa: E731
+        x, dx = (jnp.asarray(rng.standard_normal((cols, 2))) for _ in range(2))
+        w = jnp.asarray(rng.standard_normal((rows, 2)))
+        np.testing.assert_allclose(f(x), A @ x, rtol=1e-14)
+        np.testing.assert_allclose(jax.jvp(f, (x,), (dx,))[1], A @ dx, rtol=1e-14)
+        np.testing.assert_allclose(jax.vjp(f, x)[1](w)[0], 2 * A.T @ w, rtol=1e-14)
+        np.testing.assert_allclose(jax.vmap(f)(jnp.stack([x, dx]))[1], A @ dx, rtol=1e-14)
+        J = jax.jacfwd(lambda x: f(x)[0, 0])(x)
+        np.testing.assert_allclose(J[:, 0], A[0], rtol=1e-14)

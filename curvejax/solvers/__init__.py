@@ -8,6 +8,10 @@ Two back ends behind one interface (DESIGN.md, "Solvers"):
 Both go through ``jax.lax.custom_linear_solve`` with ``symmetric=True``: the matrix does not
 depend on what is differentiated (the normals), so a JVP or VJP is one more solve with the same
 matrix and factor.
+
+What the pipeline applies to new normals is a solve after a constant sparse product,
+``x -> A^-1 C x`` (:class:`SolvedProduct`): the direct back end runs both on the host in one
+callback each way, and the reverse pass multiplies by a stored ``C^T`` (``autodiff.linear_map``).
 """
 
 from __future__ import annotations
@@ -20,10 +24,12 @@ import numpy as np
 import scipy.sparse as sp
 from jax.experimental import sparse as jsparse
 
+from ..autodiff import linear_map
 from ..errors import OptionError, SolveError
 from ..operators import from_scipy
 from .cg import cg_solve
-from .direct import CholeskyFactor, direct_matvec, direct_solve
+from .direct import (CholeskyFactor, FactoredProduct, direct_matvec, direct_solve, product_apply,
+                     product_transpose, registered)
 from .multigrid import Multigrid, multigrid, vcycle
 
 BACKENDS = ("direct", "cg")
@@ -95,6 +101,60 @@ def spd_system(A: sp.spmatrix, backend: str, keep: list, tol: float = CG_TOL,
         backend, tol, max_steps if max_steps is not None else
         (CG_MAX_STEPS_MG if mg is not None else max(1000, 10 * A.shape[0])),
     )
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class SolvedProduct:
+    """The map ``x (q,d) -> A^-1 (r + C x) (u,d)`` for the matrix ``A (u,u)`` of ``system``, a
+    constant sparse ``C (u,q)`` and a constant ``r (u,d)`` (or none), see :func:`apply_solved`.
+
+    ``direct``: ``handle`` of the host's :class:`direct.FactoredProduct` and ``x_r = A^-1 r``
+    (solved once); ``cg``: ``C`` as a JAX matrix and ``r``. ``shape = (u, q)``, static.
+    """
+
+    system: SPDSystem
+    C: jsparse.BCSR | None
+    r: jax.Array | None
+    handle: jax.Array
+    x_r: jax.Array | None
+    shape: tuple = field(metadata=dict(static=True))
+
+
+def solved_product(system: SPDSystem, C: sp.spmatrix, keep: list,
+                   r: np.ndarray | None = None) -> SolvedProduct:
+    """:class:`SolvedProduct` of ``system``, ``C`` (SciPy) and ``r``; a host product is
+    appended to ``keep``, which the caller must hold while it applies the map."""
+    C = sp.csr_matrix(C)
+    if system.backend == "direct":
+        product = FactoredProduct(registered(system.handle), C)
+        keep.append(product)
+        x_r = None if r is None else jnp.asarray(product.factor.solve(r))
+        return SolvedProduct(system, None, None, jnp.asarray(product.handle, dtype=jnp.int64), x_r,
+                             C.shape)
+    return SolvedProduct(system, from_scipy(C), None if r is None else jnp.asarray(r),
+                         jnp.asarray(-1, dtype=jnp.int64), None, C.shape)
+
+
+def apply_solved(p: SolvedProduct, x: jax.Array) -> jax.Array:
+    """``A^-1 (r + C x) (u,d)`` for ``x (q,d)``; differentiable both ways and vmap-able.
+
+    ``direct``: ``A^-1 r`` plus one host callback for ``A^-1 C x``, whose reverse pass is one
+    callback for ``C^T A^-1`` (``autodiff.linear_map``); ``cg``: one solve of ``r + C x``, which
+    JAX differentiates (the solve by ``custom_linear_solve``, the product by transposition).
+    """
+    u, q = p.shape
+    if p.system.backend == "direct":
+        y = linear_map(lambda v: product_apply(p.handle, v, u),
+                       lambda w: product_transpose(p.handle, w, q), x, u)
+        return y if p.x_r is None else p.x_r + y
+    b = p.C @ x
+    return solve(p.system, b if p.r is None else p.r + b)
+
+
+def residual_check(p: SolvedProduct, x: jax.Array, y: jax.Array, what: str) -> float:
+    """:func:`check_converged` for ``y = apply_solved(p, x)``."""
+    return check_converged(p.system, y, lambda: p.C @ x if p.r is None else p.r + p.C @ x, what)
 
 
 def unknown_factors(L: sp.spmatrix, d: np.ndarray, k: int) -> tuple[sp.csr_matrix, np.ndarray]:

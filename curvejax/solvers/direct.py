@@ -44,7 +44,8 @@ FACTORIZERS = ("pardiso", "cholespy")
 #: The factoriser used unless one is asked for: the fastest available (see the module doc).
 DEFAULT_FACTORIZER = "pardiso" if pypardiso is not None else "cholespy"
 
-_FACTORS: "weakref.WeakValueDictionary[int, CholeskyFactor]" = weakref.WeakValueDictionary()
+#: The host objects traced code reaches by handle: factors and the products made from them.
+_FACTORS: "weakref.WeakValueDictionary[int, CholeskyFactor | FactoredProduct]" = weakref.WeakValueDictionary()
 _IDS = itertools.count()
 
 #: PARDISO's settings (1-based iparm): our own (1); the minimum degree ordering (2 = 0); no
@@ -225,20 +226,54 @@ class CholeskyFactor:
             self.analysis.release(self._slot)
 
 
-def _on_host(apply):
+class FactoredProduct:
+    """``X -> A^-1 C X`` for the factor of ``A (u,u)`` and a sparse ``C (u,q)``, and its transpose
+    ``Y -> C^T A^-1 Y``, on the host, registered under ``handle``.
+
+    SciPy's product with three columns takes a fifth of XLA's CPU kernel's time (64k non-zeros:
+    0.14 against 0.7 ms), and its transpose, stored, spares the reverse pass JAX's transposition
+    of a sparse product (a scatter, twice the product's time). Keep it alive as long as traced
+    code may use its handle (it keeps its factor alive).
+    """
+
+    def __init__(self, factor: CholeskyFactor, C: sp.spmatrix):
+        self.factor = factor
+        self.C = sp.csr_matrix(C)
+        self.CT = self.C.T.tocsr()
+        self.shape = self.C.shape
+        self.handle = next(_IDS)
+        _FACTORS[self.handle] = self
+
+    def apply(self, X: np.ndarray) -> np.ndarray:
+        """``A^-1 C X`` for ``X (q,k)``."""
+        return self.factor.solve(self.C @ X)
+
+    def apply_transpose(self, Y: np.ndarray) -> np.ndarray:
+        """``C^T A^-1 Y`` for ``Y (u,k)``."""
+        return self.CT @ self.factor.solve(Y)
+
+
+def registered(handle) -> "CholeskyFactor | FactoredProduct":
+    """The live host object of ``handle`` (an integer, or an array holding one)."""
+    obj = _FACTORS.get(int(np.ravel(handle)[0]))
+    if obj is None:
+        raise SolveError("a direct solver's factor was freed while still in use; keep the "
+                         "model (or the function made by normals_to_vertices) alive while "
+                         "you call it")
+    return obj
+
+
+def _on_host(apply, rows=lambda obj, n: n):
     """A host function of ``(handle, b (..., n, d))``, any leading batch axes (from vmap), that
-    applies ``apply(factor, B (n,k))`` to all columns at once; same shape out."""
+    applies ``apply(obj, B (n,k))`` to all columns at once, ``obj`` the handle's factor or
+    product; out ``(..., rows(obj, n), d)``."""
 
     def host(handle, b):
-        factor = _FACTORS.get(int(np.ravel(handle)[0]))
-        if factor is None:
-            raise SolveError("a direct solver's factor was freed while still in use; keep the "
-                             "model (or the function made by normals_to_vertices) alive while "
-                             "you call it")
+        factor = registered(handle)
         b = np.asarray(b)
         n = b.shape[-2]
         cols = np.moveaxis(b, -2, 0).reshape(n, -1)
-        x = np.asarray(apply(factor, cols)).reshape((n,) + b.shape[:-2] + b.shape[-1:])
+        x = np.asarray(apply(factor, cols)).reshape((rows(factor, n),) + b.shape[:-2] + b.shape[-1:])
         return np.moveaxis(x, 0, -2)
 
     return host
@@ -246,15 +281,32 @@ def _on_host(apply):
 
 _host_solve = _on_host(lambda factor, B: factor.solve(B))
 _host_matvec = _on_host(lambda factor, B: factor.A @ B)
+_host_apply = _on_host(lambda p, X: p.apply(X), lambda p, n: p.shape[0])
+_host_apply_transpose = _on_host(lambda p, Y: p.apply_transpose(Y), lambda p, n: p.shape[1])
+
+
+def _callback(host, handle, b, rows=None):
+    """``host(handle, b)`` from traced code, ``rows`` rows out (default: ``b``'s); vmap-able."""
+    shape = b.shape[:-2] + (b.shape[-2] if rows is None else rows,) + b.shape[-1:]
+    return jax.pure_callback(host, jax.ShapeDtypeStruct(shape, b.dtype), handle, b,
+                             vmap_method="expand_dims")
 
 
 def direct_solve(handle: jax.Array, b: jax.Array) -> jax.Array:
-    """``A^-1 b`` for ``b (n,d)`` by back-substitution with the factor ``handle``; vmap-able."""
-    return jax.pure_callback(_host_solve, jax.ShapeDtypeStruct(b.shape, b.dtype), handle, b,
-                             vmap_method="expand_dims")
+    """``A^-1 b`` for ``b (n,d)`` by back-substitution with the factor ``handle``."""
+    return _callback(_host_solve, handle, b)
 
 
 def direct_matvec(handle: jax.Array, b: jax.Array) -> jax.Array:
-    """``A b`` for ``b (n,d)`` with the factored matrix of ``handle``; vmap-able."""
-    return jax.pure_callback(_host_matvec, jax.ShapeDtypeStruct(b.shape, b.dtype), handle, b,
-                             vmap_method="expand_dims")
+    """``A b`` for ``b (n,d)`` with the factored matrix of ``handle``."""
+    return _callback(_host_matvec, handle, b)
+
+
+def product_apply(handle: jax.Array, x: jax.Array, rows: int) -> jax.Array:
+    """``A^-1 C x (rows,d)`` for ``x (q,d)`` with the :class:`FactoredProduct` ``handle``."""
+    return _callback(_host_apply, handle, x, rows)
+
+
+def product_transpose(handle: jax.Array, y: jax.Array, rows: int) -> jax.Array:
+    """``C^T A^-1 y (rows,d)`` for ``y (u,d)`` with the :class:`FactoredProduct` ``handle``."""
+    return _callback(_host_apply_transpose, handle, y, rows)
