@@ -117,7 +117,7 @@ def _cg_against_direct(net, runs) -> dict:
         out[f"{backend}_fn"], V = _median_time(fn, runs)
         if backend == "cg":
             es = model.energy
-            b = es.rhs0  # a right-hand side of the final system's size
+            b = es.solution.r  # the constant part of the final system's right-hand side
             x, steps = cg_iterations(es.system, b)
             _, warm_steps = cg_iterations(es.system, b * 1.01, x)
             out.update(cg_iterations=int(steps), cg_warm_iterations=int(warm_steps))

@@ -26,7 +26,7 @@ from jax.experimental import sparse as jsparse
 
 from ..autodiff import linear_map
 from ..errors import OptionError, SolveError
-from ..operators import from_scipy
+from ..operators import SparseMap, from_scipy
 from .cg import cg_solve
 from .direct import (CholeskyFactor, FactoredProduct, direct_matvec, direct_solve, product_apply,
                      product_transpose, registered)
@@ -110,11 +110,11 @@ class SolvedProduct:
     constant sparse ``C (u,q)`` and a constant ``r (u,d)`` (or none), see :func:`apply_solved`.
 
     ``direct``: ``handle`` of the host's :class:`direct.FactoredProduct` and ``x_r = A^-1 r``
-    (solved once); ``cg``: ``C`` as a JAX matrix and ``r``. ``shape = (u, q)``, static.
+    (solved once); ``cg``: ``C`` (with its transpose) and ``r``. ``shape = (u, q)``, static.
     """
 
     system: SPDSystem
-    C: jsparse.BCSR | None
+    C: SparseMap | None
     r: jax.Array | None
     handle: jax.Array
     x_r: jax.Array | None
@@ -132,7 +132,7 @@ def solved_product(system: SPDSystem, C: sp.spmatrix, keep: list,
         x_r = None if r is None else jnp.asarray(product.factor.solve(r))
         return SolvedProduct(system, None, None, jnp.asarray(product.handle, dtype=jnp.int64), x_r,
                              C.shape)
-    return SolvedProduct(system, from_scipy(C), None if r is None else jnp.asarray(r),
+    return SolvedProduct(system, SparseMap.of(C), None if r is None else jnp.asarray(r),
                          jnp.asarray(-1, dtype=jnp.int64), None, C.shape)
 
 
@@ -140,8 +140,8 @@ def apply_solved(p: SolvedProduct, x: jax.Array) -> jax.Array:
     """``A^-1 (r + C x) (u,d)`` for ``x (q,d)``; differentiable both ways and vmap-able.
 
     ``direct``: ``A^-1 r`` plus one host callback for ``A^-1 C x``, whose reverse pass is one
-    callback for ``C^T A^-1`` (``autodiff.linear_map``); ``cg``: one solve of ``r + C x``, which
-    JAX differentiates (the solve by ``custom_linear_solve``, the product by transposition).
+    callback for ``C^T A^-1`` (``autodiff.linear_map``); ``cg``: one solve of ``r + C x``
+    (differentiated by ``custom_linear_solve``, one more solve each way).
     """
     u, q = p.shape
     if p.system.backend == "direct":
