@@ -17,6 +17,7 @@ callback each way, and the reverse pass multiplies by a stored ``C^T`` (``autodi
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import partial
 
 import jax
 import jax.numpy as jnp
@@ -109,16 +110,17 @@ class SolvedProduct:
     """The map ``x (q,d) -> A^-1 (r + C x) (u,d)`` for the matrix ``A (u,u)`` of ``system``, a
     constant sparse ``C (u,q)`` and a constant ``r (u,d)`` (or none), see :func:`apply_solved`.
 
-    ``direct``: ``handle`` of the host's :class:`direct.FactoredProduct` and ``x_r = A^-1 r``
-    (solved once); ``cg``: ``C`` (with its transpose) and ``r``. ``shape = (u, q)``, static.
+    ``direct``: ``handle`` of the host's :class:`direct.FactoredProduct`, which holds ``C`` and
+    ``r``; ``cg``: ``C`` (with its transpose) and ``r``. Static: ``shape = (u, q)`` and
+    ``affine``, whether there is an ``r``.
     """
 
     system: SPDSystem
     C: SparseMap | None
     r: jax.Array | None
     handle: jax.Array
-    x_r: jax.Array | None
     shape: tuple = field(metadata=dict(static=True))
+    affine: bool = field(metadata=dict(static=True))
 
 
 def solved_product(system: SPDSystem, C: sp.spmatrix, keep: list,
@@ -127,34 +129,50 @@ def solved_product(system: SPDSystem, C: sp.spmatrix, keep: list,
     appended to ``keep``, which the caller must hold while it applies the map."""
     C = sp.csr_matrix(C)
     if system.backend == "direct":
-        product = FactoredProduct(registered(system.handle), C)
+        product = FactoredProduct(registered(system.handle), C, r)
         keep.append(product)
-        x_r = None if r is None else jnp.asarray(product.factor.solve(r))
-        return SolvedProduct(system, None, None, jnp.asarray(product.handle, dtype=jnp.int64), x_r,
-                             C.shape)
+        return SolvedProduct(system, None, None, jnp.asarray(product.handle, dtype=jnp.int64),
+                             C.shape, r is not None)
     return SolvedProduct(system, SparseMap.of(C), None if r is None else jnp.asarray(r),
-                         jnp.asarray(-1, dtype=jnp.int64), None, C.shape)
+                         jnp.asarray(-1, dtype=jnp.int64), C.shape, r is not None)
 
 
 def apply_solved(p: SolvedProduct, x: jax.Array) -> jax.Array:
     """``A^-1 (r + C x) (u,d)`` for ``x (q,d)``; differentiable both ways and vmap-able.
 
-    ``direct``: ``A^-1 r`` plus one host callback for ``A^-1 C x``, whose reverse pass is one
-    callback for ``C^T A^-1`` (``autodiff.linear_map``); ``cg``: one solve of ``r + C x``
-    (differentiated by ``custom_linear_solve``, one more solve each way).
+    ``direct``: one host callback, whose derivative is the linear part ``A^-1 C``, a callback
+    transposed by one for ``C^T A^-1`` (``autodiff.linear_map``); ``cg``: one solve of
+    ``r + C x`` (differentiated by ``custom_linear_solve``, one more solve each way).
     """
     u, q = p.shape
     if p.system.backend == "direct":
-        y = linear_map(lambda v: product_apply(p.handle, v, u),
-                       lambda w: product_transpose(p.handle, w, q), x, u)
-        return y if p.x_r is None else p.x_r + y
+        return _solved_on_host(p.handle, x, u, q, p.affine)
     b = p.C @ x
-    return solve(p.system, b if p.r is None else p.r + b)
+    return solve(p.system, p.r + b if p.affine else b)
+
+
+@partial(jax.custom_jvp, nondiff_argnums=(2, 3, 4))
+def _solved_on_host(handle, x, u: int, q: int, affine: bool):
+    if affine:
+        return product_apply(handle, x, u, affine=True)
+    return _solved_linear(handle, x, u, q)
+
+
+@_solved_on_host.defjvp
+def _solved_on_host_jvp(u, q, affine, primals, tangents):
+    handle, x = primals
+    return _solved_on_host(handle, x, u, q, affine), _solved_linear(handle, tangents[1], u, q)
+
+
+def _solved_linear(handle, x, u: int, q: int):
+    """``A^-1 C x`` on the host, transposed by ``C^T A^-1`` on the host."""
+    return linear_map(lambda v: product_apply(handle, v, u), lambda w: product_transpose(handle, w, q),
+                      x, u)
 
 
 def residual_check(p: SolvedProduct, x: jax.Array, y: jax.Array, what: str) -> float:
     """:func:`check_converged` for ``y = apply_solved(p, x)``."""
-    return check_converged(p.system, y, lambda: p.C @ x if p.r is None else p.r + p.C @ x, what)
+    return check_converged(p.system, y, lambda: p.r + p.C @ x if p.affine else p.C @ x, what)
 
 
 def unknown_factors(L: sp.spmatrix, d: np.ndarray, k: int) -> tuple[sp.csr_matrix, np.ndarray]:

@@ -23,6 +23,7 @@ x86-64 only; elsewhere cholespy serves.
 from __future__ import annotations
 
 import ctypes
+import functools
 import itertools
 import sys
 import threading
@@ -227,8 +228,9 @@ class CholeskyFactor:
 
 
 class FactoredProduct:
-    """``X -> A^-1 C X`` for the factor of ``A (u,u)`` and a sparse ``C (u,q)``, and its transpose
-    ``Y -> C^T A^-1 Y``, on the host, registered under ``handle``.
+    """``X -> A^-1 C X`` for the factor of ``A (u,u)`` and a sparse ``C (u,q)``, its transpose
+    ``Y -> C^T A^-1 Y``, and ``X -> A^-1 (r + C X)`` for a constant ``r (u,d)`` (or none), on the
+    host, registered under ``handle``.
 
     SciPy's product with three columns takes a fifth of XLA's CPU kernel's time (64k non-zeros:
     0.14 against 0.7 ms), and its transpose, stored, spares the reverse pass JAX's transposition
@@ -236,17 +238,27 @@ class FactoredProduct:
     code may use its handle (it keeps its factor alive).
     """
 
-    def __init__(self, factor: CholeskyFactor, C: sp.spmatrix):
+    def __init__(self, factor: CholeskyFactor, C: sp.spmatrix, r: np.ndarray | None = None):
         self.factor = factor
         self.C = sp.csr_matrix(C)
-        self.CT = self.C.T.tocsr()
+        self.r = None if r is None else np.asarray(r, dtype=np.float64)
         self.shape = self.C.shape
         self.handle = next(_IDS)
         _FACTORS[self.handle] = self
 
+    @functools.cached_property
+    def CT(self) -> sp.csr_matrix:
+        """``C^T`` as CSR, made by the first reverse pass (``surface()`` never needs it)."""
+        return self.C.T.tocsr()
+
     def apply(self, X: np.ndarray) -> np.ndarray:
         """``A^-1 C X`` for ``X (q,k)``."""
         return self.factor.solve(self.C @ X)
+
+    def apply_affine(self, X: np.ndarray) -> np.ndarray:
+        """``A^-1 (r + C X)`` for ``X (q,k)``, ``k`` a multiple of ``r``'s columns (a batch of
+        them side by side)."""
+        return self.factor.solve(self.C @ X + np.tile(self.r, (1, X.shape[1] // self.r.shape[1])))
 
     def apply_transpose(self, Y: np.ndarray) -> np.ndarray:
         """``C^T A^-1 Y`` for ``Y (u,k)``."""
@@ -282,6 +294,7 @@ def _on_host(apply, rows=lambda obj, n: n):
 _host_solve = _on_host(lambda factor, B: factor.solve(B))
 _host_matvec = _on_host(lambda factor, B: factor.A @ B)
 _host_apply = _on_host(lambda p, X: p.apply(X), lambda p, n: p.shape[0])
+_host_apply_affine = _on_host(lambda p, X: p.apply_affine(X), lambda p, n: p.shape[0])
 _host_apply_transpose = _on_host(lambda p, Y: p.apply_transpose(Y), lambda p, n: p.shape[1])
 
 
@@ -302,9 +315,10 @@ def direct_matvec(handle: jax.Array, b: jax.Array) -> jax.Array:
     return _callback(_host_matvec, handle, b)
 
 
-def product_apply(handle: jax.Array, x: jax.Array, rows: int) -> jax.Array:
-    """``A^-1 C x (rows,d)`` for ``x (q,d)`` with the :class:`FactoredProduct` ``handle``."""
-    return _callback(_host_apply, handle, x, rows)
+def product_apply(handle: jax.Array, x: jax.Array, rows: int, affine: bool = False) -> jax.Array:
+    """``A^-1 C x (rows,d)`` for ``x (q,d)`` with the :class:`FactoredProduct` ``handle``, or
+    ``A^-1 (r + C x)`` if ``affine``."""
+    return _callback(_host_apply_affine if affine else _host_apply, handle, x, rows)
 
 
 def product_transpose(handle: jax.Array, y: jax.Array, rows: int) -> jax.Array:
