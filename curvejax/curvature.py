@@ -113,8 +113,9 @@ def curvature_targets_on(E: jax.Array, N: jax.Array, F: jax.Array, rim: jax.Arra
                          curvature: str) -> jax.Array:
     """``H (n,3)``: :func:`curvature_targets` of formula (1) on ``E = opposite_edges(V, F, A)``
     with unit normals ``N (n,3)``, as a function of ``N`` whose derivative is written out
-    (``autodiff.py``; on the 10k-vertex torus JAX's own reverse pass of it took 3 ms with
-    YNNPACK's reductions, 2.5x its forward pass). Differentiable in ``N`` only."""
+    (``autodiff.py``): on the 10k-vertex torus, a VJP of it by JAX's own rules took 5.4 ms
+    against 2.2 ms for the forward pass, YNNPACK's reductions over the length-3 axis among the
+    most of it; written out, 2.4 ms against 0.9 ms. Differentiable in ``N`` only."""
     n = N.shape[0]
     return curvature_targets(mean_curvature_vectors_on(E, N, F, n), N, curvature, rim)
 
