@@ -217,7 +217,13 @@ def _one_line_warning(message, category, filename, lineno, file=None, line=None)
 
 def main(argv=None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args, unknown = parser.parse_known_args(argv)
+    if args.command == "bench":
+        # argparse's REMAINDER does not take options that come first: pass on all that follows
+        args.rest = argv[argv.index("bench") + 1:]
+    elif unknown:
+        parser.error(f"unrecognized arguments: {' '.join(unknown)}")
     warnings.showwarning = _one_line_warning
     try:
         args.run(args)

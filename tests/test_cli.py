@@ -66,3 +66,17 @@ def test_entry_point_status_and_no_traceback(tmp_path):
     assert r.stderr.startswith("error: ") and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "x.obj").exists()
+
+
+def test_bench_passes_its_options_on(monkeypatch):
+    """``curvejax bench --quick --sizes 2500`` hands every option to the benchmark script (the
+    options come first, which argparse's REMAINDER alone does not take)."""
+    from curvejax import cli
+
+    seen = []
+    monkeypatch.setattr(cli, "_run_script", lambda path, rest: seen.append((path.name, rest)))
+    assert main(["bench", "--quick", "--sizes", "2500", "--out", "x"]) == 0
+    assert seen == [("bench_pipeline.py", ["--quick", "--sizes", "2500", "--out", "x"])]
+    with pytest.raises(SystemExit) as e:
+        main(["surface", "--example", "sphere", "--no-such-option"])
+    assert e.value.code == 2
