@@ -116,8 +116,18 @@ def curvature_targets_on(E: jax.Array, N: jax.Array, F: jax.Array, rim: jax.Arra
     (``autodiff.py``): on the 10k-vertex torus, a VJP of it by JAX's own rules took 5.4 ms
     against 2.2 ms for the forward pass, YNNPACK's reductions over the length-3 axis among the
     most of it; written out, 2.4 ms against 0.9 ms. Differentiable in ``N`` only."""
-    n = N.shape[0]
-    return curvature_targets(mean_curvature_vectors_on(E, N, F, n), N, curvature, rim)
+    return _targets_forward(E, N, F, rim, curvature)[-1]
+
+
+def _targets_forward(E, N, F, rim, curvature):
+    """``(inv, M, hvec, h, H)``: the faces' ``1 / |n* + n*_i + n*_{i+1}|`` and unit average normals
+    ``M (m,3)``, formula (1)'s ``hvec``, its scalar ``h`` and the targets ``H``."""
+    s = _face_sums(N, F)
+    inv = 1.0 / norm(s)
+    M = scale(inv, s)
+    hvec = _corner_sum(E, M, F, N.shape[0])
+    h = scalar_curvature(hvec, N, curvature)
+    return inv, M, hvec, h, _targets(hvec, h, N, rim)
 
 
 def _curvature_targets_jvp(curvature, primals, tangents):
@@ -129,12 +139,7 @@ def _curvature_targets_jvp(curvature, primals, tangents):
     if isinstance(dN, SymbolicZero):
         dN = jnp.zeros_like(N)
     n, signed = N.shape[0], curvature == "signed"
-    s = _face_sums(N, F)
-    inv = 1.0 / norm(s)
-    M = scale(inv, s)  # the faces' unit average normals
-    hvec = _corner_sum(E, M, F, n)
-    h = scalar_curvature(hvec, N, curvature)
-    H = _targets(hvec, h, N, rim)
+    inv, M, hvec, h, H = _targets_forward(E, N, F, rim, curvature)
     inner = ~rim[:, None]
     safe_h = jnp.where(h > 0, h, 1.0)
 

@@ -145,23 +145,28 @@ def apply_solved(p: SolvedProduct, x: jax.Array) -> jax.Array:
     ``r + C x`` (differentiated by ``custom_linear_solve``, one more solve each way).
     """
     u, q = p.shape
-    if p.system.backend == "direct":
-        return _solved_on_host(p.handle, x, u, q, p.affine)
-    b = p.C @ x
-    return solve(p.system, p.r + b if p.affine else b)
+    if p.system.backend == "cg":
+        return solve(p.system, _right_hand_side(p, x))
+    if p.affine:
+        return _solved_affine_on_host(p.handle, x, u, q)
+    return _solved_linear(p.handle, x, u, q)
 
 
-@partial(jax.custom_jvp, nondiff_argnums=(2, 3, 4))
-def _solved_on_host(handle, x, u: int, q: int, affine: bool):
-    if affine:
-        return product_apply(handle, x, u, affine=True)
-    return _solved_linear(handle, x, u, q)
+def _right_hand_side(p: SolvedProduct, x: jax.Array) -> jax.Array:
+    """``r + C x`` (``cg``)."""
+    return p.r + p.C @ x if p.affine else p.C @ x
 
 
-@_solved_on_host.defjvp
-def _solved_on_host_jvp(u, q, affine, primals, tangents):
+@partial(jax.custom_jvp, nondiff_argnums=(2, 3))
+def _solved_affine_on_host(handle, x, u: int, q: int):
+    return product_apply(handle, x, u, affine=True)
+
+
+@_solved_affine_on_host.defjvp
+def _solved_affine_on_host_jvp(u, q, primals, tangents):
+    # the derivative of x -> A^-1 (r + C x) is its linear part
     handle, x = primals
-    return _solved_on_host(handle, x, u, q, affine), _solved_linear(handle, tangents[1], u, q)
+    return _solved_affine_on_host(handle, x, u, q), _solved_linear(handle, tangents[1], u, q)
 
 
 def _solved_linear(handle, x, u: int, q: int):
@@ -172,7 +177,7 @@ def _solved_linear(handle, x, u: int, q: int):
 
 def residual_check(p: SolvedProduct, x: jax.Array, y: jax.Array, what: str) -> float:
     """:func:`check_converged` for ``y = apply_solved(p, x)``."""
-    return check_converged(p.system, y, lambda: p.r + p.C @ x if p.affine else p.C @ x, what)
+    return check_converged(p.system, y, lambda: _right_hand_side(p, x), what)
 
 
 def unknown_factors(L: sp.spmatrix, d: np.ndarray, k: int) -> tuple[sp.csr_matrix, np.ndarray]:

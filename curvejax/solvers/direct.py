@@ -251,14 +251,13 @@ class FactoredProduct:
         """``C^T`` as CSR, made by the first reverse pass (``surface()`` never needs it)."""
         return self.C.T.tocsr()
 
-    def apply(self, X: np.ndarray) -> np.ndarray:
-        """``A^-1 C X`` for ``X (q,k)``."""
-        return self.factor.solve(self.C @ X)
-
-    def apply_affine(self, X: np.ndarray) -> np.ndarray:
-        """``A^-1 (r + C X)`` for ``X (q,k)``, ``k`` a multiple of ``r``'s columns (a batch of
-        them side by side)."""
-        return self.factor.solve(self.C @ X + np.tile(self.r, (1, X.shape[1] // self.r.shape[1])))
+    def apply(self, X: np.ndarray, affine: bool = False) -> np.ndarray:
+        """``A^-1 C X`` for ``X (q,k)``, or ``A^-1 (r + C X)`` if ``affine`` (``k`` then a multiple
+        of ``r``'s columns: a batch of them side by side)."""
+        B = self.C @ X
+        if affine:
+            B += np.tile(self.r, (1, X.shape[1] // self.r.shape[1]))
+        return self.factor.solve(B)
 
     def apply_transpose(self, Y: np.ndarray) -> np.ndarray:
         """``C^T A^-1 Y`` for ``Y (u,k)``."""
@@ -294,7 +293,7 @@ def _on_host(apply, rows=lambda obj, n: n):
 _host_solve = _on_host(lambda factor, B: factor.solve(B))
 _host_matvec = _on_host(lambda factor, B: factor.A @ B)
 _host_apply = _on_host(lambda p, X: p.apply(X), lambda p, n: p.shape[0])
-_host_apply_affine = _on_host(lambda p, X: p.apply_affine(X), lambda p, n: p.shape[0])
+_host_apply_affine = _on_host(lambda p, X: p.apply(X, affine=True), lambda p, n: p.shape[0])
 _host_apply_transpose = _on_host(lambda p, Y: p.apply_transpose(Y), lambda p, n: p.shape[1])
 
 
