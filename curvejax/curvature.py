@@ -79,8 +79,10 @@ def mean_curvature_vectors_on(E: jax.Array, N: jax.Array, F: jax.Array, n: int) 
 
 def _face_sums(N: jax.Array, F: jax.Array) -> jax.Array:
     """``(m,3)``: the sum of each face's three vertex normals."""
-    X = N[F]
-    return X[:, 0] + X[:, 1] + X[:, 2]
+    # three gathers of rows rather than one (m,3,3) gather summed over corners: under vmap,
+    # XLA gave the latter a layout-changing copy (73 of 330 ms for 16 normal sets on Table 1's
+    # sphere); with three, a batch takes 0.82x the time, a single set the same
+    return N[F[:, 0]] + N[F[:, 1]] + N[F[:, 2]]
 
 
 def _corner_sum(E: jax.Array, M: jax.Array, F: jax.Array, n: int) -> jax.Array:
