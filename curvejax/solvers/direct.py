@@ -116,7 +116,7 @@ class _PardisoAnalysis:
                 and np.array_equal(upper.indices, self.indices))
 
     def _call(self, phase: int, mnum: int, data: np.ndarray, b: np.ndarray) -> np.ndarray:
-        x = np.zeros_like(b)
+        x = np.empty_like(b)  # the solve (phase 33) writes all of it; the others none
         error = ctypes.c_int32(0)
         i32 = lambda v: ctypes.byref(ctypes.c_int32(v))  # noqa: E731
         p32 = lambda a: a.ctypes.data_as(ctypes.POINTER(ctypes.c_int32))  # noqa: E731
@@ -147,8 +147,9 @@ class _PardisoAnalysis:
         return slot
 
     def solve(self, slot: int, data: np.ndarray, B: np.ndarray) -> np.ndarray:
-        """``A^-1 B`` for ``B (n,k)`` with the factor in ``slot``."""
-        return np.ascontiguousarray(self._call(33, slot, data, np.asfortranarray(B, dtype=np.float64)))
+        """``A^-1 B`` for ``B (n,k)`` with the factor in ``slot``, column-major as PARDISO writes
+        it (the host callbacks copy it into XLA's buffer anyway)."""
+        return self._call(33, slot, data, np.asfortranarray(B, dtype=np.float64))
 
     def release(self, slot: int):
         self._call(0, slot, np.zeros(1), np.zeros((self.n, 1), order="F"))
@@ -262,8 +263,10 @@ class FactoredProduct:
         """``A^-1 C X`` for ``X (q,k)``, or ``A^-1 (r + C X)`` if ``affine`` (``k`` then a multiple
         of ``r``'s columns: a batch of them side by side)."""
         B = self.C @ X
-        if affine:
-            B += np.tile(self.r, (1, X.shape[1] // self.r.shape[1]))
+        if affine:  # r added to each column block (one per normal set of a batch), in place
+            blocks = B.reshape(B.shape[0], -1, self.r.shape[1])
+            blocks += self.r[:, None, :]
+            B = blocks.reshape(B.shape)
         return self.factor.solve(B)
 
     def apply_transpose(self, Y: np.ndarray) -> np.ndarray:
