@@ -3,16 +3,19 @@ a batch of normal sets under ``jax.vmap`` against a loop.
 
     python benchmarks/bench_gradient.py [--quick] [--repeat R] [--csv PATH]
 
-Every time is the best of ``R`` rounds (default 10) after a warm-up call that compiles, so that
+Every time is the best of ``R`` rounds (default 20) after a warm-up call that compiles, so that
 other processes on a shared machine disturb it least; each gradient's ratio is printed twice,
 as the ratio of best times and as the median over rounds of the ratio within a round
 ("paired": the two calls ran back to back). Cases:
 
 - ``gradient``: ``jax.value_and_grad`` of ``sum(w * fn(n))`` with respect to the normals
-  against one forward re-solve ``fn(n)`` (input normals -> vertices: two solves and formula
-  (1)); and ``value_and_grad`` of the calibration loss with respect to the tangent rotations
-  (``calibrate.Fit.loss``: rotation, re-solve, point-to-triangle fit to 2000 targets) against
-  one evaluation of that loss. The target is at most 2x.
+  against one evaluation of that sum, a forward re-solve ``fn(n)`` (input normals -> vertices:
+  two solves and formula (1)) and a dot product; and ``value_and_grad`` of the calibration loss
+  with respect to the tangent rotations (``calibrate.Fit.loss``: rotation, re-solve,
+  point-to-triangle fit to 2000 targets) against one evaluation of that loss. The target is at
+  most 2x. The forward re-solve alone is timed too, and for the direct solver the host solves
+  in each compiled program are counted (``host_solves``): a gradient has the two of the
+  re-solve and one transposed solve for each.
 - ``vmap``: 16 sets of 15-degree noisy normals through one ``jax.vmap`` of the map against a
   Python loop over them; the largest difference between the two results is printed too.
 
@@ -41,12 +44,13 @@ BATCH = 16
 def round_times(calls: dict, repeat: int) -> dict:
     """``repeat`` wall-clock times (s) of each zero-argument function in ``calls``, after one
     warm-up call each (which compiles). The calls take turns, round after round, so that a
-    burst of load from other processes falls on all of them alike."""
+    burst of load from other processes falls on all of them alike, in an order that reverses
+    every round, so that neither call of a pair always runs first."""
     for f in calls.values():
         jax.block_until_ready(f())
     times = {name: [] for name in calls}
-    for _ in range(repeat):
-        for name, f in calls.items():
+    for k in range(repeat):
+        for name, f in list(calls.items())[::1 if k % 2 == 0 else -1]:
             t = time.perf_counter()
             jax.block_until_ready(f())
             times[name].append(time.perf_counter() - t)
@@ -64,6 +68,12 @@ def _weighted_sum(model, normals, w):
     return jnp.sum(w * vertices_from_normals(model, normals))
 
 
+def host_solves(jitted, *args) -> int:
+    """How many host callbacks (the direct solver's back-substitutions) the compiled program of
+    ``jitted(*args)`` makes: a static count, free of the machine's timing noise."""
+    return jitted.lower(*args).compile().as_text().count('python_cpu_callback"')
+
+
 def cases(quick: bool):
     """``(name, network, solver)`` triples."""
     coarse = ("sphere h=0.1", examples.sphere(spacing=0.1))
@@ -72,7 +82,7 @@ def cases(quick: bool):
     return [(*coarse, "direct"), (*coarse, "cg")] + [(*c, "direct") for c in full]
 
 
-def bench(quick: bool = False, repeat: int = 10) -> list[dict]:
+def bench(quick: bool = False, repeat: int = 20) -> list[dict]:
     rows = []
     rng = np.random.default_rng(0)
     for name, net, solver in cases(quick):
@@ -87,16 +97,22 @@ def bench(quick: bool = False, repeat: int = 10) -> list[dict]:
         # Models and data enter as arguments, as in calibrate_normals: closed over, they would
         # be baked into the program as constants (slow to compile, not what the library does).
         loss, grad_fit = jax.jit(Fit.loss), jax.jit(jax.value_and_grad(Fit.loss, argnums=1))
-        grad_sum = jax.jit(jax.value_and_grad(_weighted_sum, argnums=1))
+        weighted_sum, grad_sum = jax.jit(_weighted_sum), jax.jit(jax.value_and_grad(_weighted_sum, argnums=1))
         # each ratio's two calls next to each other in a round
         t = round_times(dict(forward=lambda: vertices_from_normals(model, noisy),
-                             grad_sum=lambda: grad_sum(model, noisy, w), loss=lambda: loss(fit, theta),
-                             grad_fit=lambda: grad_fit(fit, theta)), repeat)
+                             sum=lambda: weighted_sum(model, noisy, w), grad_sum=lambda: grad_sum(model, noisy, w),
+                             loss=lambda: loss(fit, theta), grad_fit=lambda: grad_fit(fit, theta)), repeat)
         base = dict(case=name, solver=solver, n_vertices=n)
-        (ratio_sum, paired_sum), (ratio_fit, paired_fit) = ratios(t, "grad_sum", "forward"), ratios(t, "grad_fit", "loss")
-        rows.append(dict(base, bench="gradient", forward_s=t["forward"].min(), loss_s=t["loss"].min(),
-                         grad_sum_s=t["grad_sum"].min(), grad_fit_s=t["grad_fit"].min(),
-                         ratio_sum=ratio_sum, ratio_fit=ratio_fit, paired_sum=paired_sum, paired_fit=paired_fit))
+        (ratio_sum, paired_sum), (ratio_fit, paired_fit) = ratios(t, "grad_sum", "sum"), ratios(t, "grad_fit", "loss")
+        solves = {}
+        if solver == "direct":
+            solves = dict(solves_forward=host_solves(vertices_from_normals, model, noisy),
+                          solves_grad_sum=host_solves(grad_sum, model, noisy, w),
+                          solves_grad_fit=host_solves(grad_fit, fit, theta))
+        rows.append(dict(base, bench="gradient", forward_s=t["forward"].min(), sum_s=t["sum"].min(),
+                         loss_s=t["loss"].min(), grad_sum_s=t["grad_sum"].min(), grad_fit_s=t["grad_fit"].min(),
+                         ratio_sum=ratio_sum, ratio_fit=ratio_fit, paired_sum=paired_sum, paired_fit=paired_fit,
+                         **solves))
 
         batch = jnp.stack([jnp.asarray(examples.perturb_normals(net, 15.0, seed=s).normals)
                            for s in range(BATCH)])
@@ -112,16 +128,19 @@ def bench(quick: bool = False, repeat: int = 10) -> list[dict]:
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="a 0.05 sphere instead of Table 1's and the torus")
-    ap.add_argument("--repeat", type=int, default=10)
+    ap.add_argument("--repeat", type=int, default=20)
     ap.add_argument("--csv", default=None, help="also write the rows to this CSV file")
     a = ap.parse_args()
     rows = bench(a.quick, a.repeat)
-    print(f"{'case':17} {'solver':6} {'n':>6} | {'forward':>8} {'grad sum':>8} {'ratio':>5} {'paired':>6} | "
-          f"{'fit loss':>8} {'grad fit':>8} {'ratio':>5} {'paired':>6}")
+    print(f"{'case':17} {'solver':6} {'n':>6} | {'forward':>8} | {'sum':>8} {'grad sum':>8} {'ratio':>5} {'paired':>6} | "
+          f"{'fit loss':>8} {'grad fit':>8} {'ratio':>5} {'paired':>6} | host solves")
     for r in (r for r in rows if r["bench"] == "gradient"):
-        print(f"{r['case']:17} {r['solver']:6} {r['n_vertices']:6d} | {r['forward_s'] * 1e3:6.1f}ms "
-              f"{r['grad_sum_s'] * 1e3:6.1f}ms {r['ratio_sum']:5.2f} {r['paired_sum']:6.2f} | "
-              f"{r['loss_s'] * 1e3:6.1f}ms {r['grad_fit_s'] * 1e3:6.1f}ms {r['ratio_fit']:5.2f} {r['paired_fit']:6.2f}")
+        count = (f"{r['solves_forward']} / {r['solves_grad_sum']} / {r['solves_grad_fit']}"
+                 if "solves_forward" in r else "-")
+        print(f"{r['case']:17} {r['solver']:6} {r['n_vertices']:6d} | {r['forward_s'] * 1e3:6.1f}ms | "
+              f"{r['sum_s'] * 1e3:6.1f}ms {r['grad_sum_s'] * 1e3:6.1f}ms {r['ratio_sum']:5.2f} {r['paired_sum']:6.2f} | "
+              f"{r['loss_s'] * 1e3:6.1f}ms {r['grad_fit_s'] * 1e3:6.1f}ms {r['ratio_fit']:5.2f} {r['paired_fit']:6.2f} | {count}")
+    print("(host solves: forward / grad sum / grad fit)")
     print(f"\n{'case':17} {'solver':6} {'n':>6} | {'loop of 16':>10} {'vmap of 16':>10} {'speedup':>7} {'max diff':>9}")
     for r in (r for r in rows if r["bench"] == "vmap"):
         print(f"{r['case']:17} {r['solver']:6} {r['n_vertices']:6d} | {r['loop_s'] * 1e3:8.1f}ms "
