@@ -14,7 +14,7 @@ as the ratio of best times and as the median over rounds of the ratio within a r
   with respect to the tangent rotations (``calibrate.Fit.loss``: rotation, re-solve,
   point-to-triangle fit to 2000 targets) against one evaluation of that loss. The target is at
   most 2x. The forward re-solve alone is timed too, and for the direct solver the host solves
-  in each compiled program are counted (``host_solves``): a gradient has the two of the
+  in each compiled program are counted (``direct.host_calls``): a gradient has the two of the
   re-solve and one transposed solve for each.
 - ``vmap``: 16 sets of 15-degree noisy normals through one ``jax.vmap`` of the map against a
   Python loop over them; the largest difference between the two results is printed too.
@@ -37,6 +37,7 @@ import curvejax
 from curvejax import examples
 from curvejax.calibrate import Fit
 from curvejax.pipeline import vertices_from_normals
+from curvejax.solvers.direct import host_calls
 
 BATCH = 16
 
@@ -66,12 +67,6 @@ def ratios(times: dict, num: str, den: str) -> tuple[float, float]:
 
 def _weighted_sum(model, normals, w):
     return jnp.sum(w * vertices_from_normals(model, normals))
-
-
-def host_solves(jitted, *args) -> int:
-    """How many host callbacks (the direct solver's back-substitutions) the compiled program of
-    ``jitted(*args)`` makes: a static count, free of the machine's timing noise."""
-    return jitted.lower(*args).compile().as_text().count('python_cpu_callback"')
 
 
 def cases(quick: bool):
@@ -106,9 +101,9 @@ def bench(quick: bool = False, repeat: int = 20) -> list[dict]:
         (ratio_sum, paired_sum), (ratio_fit, paired_fit) = ratios(t, "grad_sum", "sum"), ratios(t, "grad_fit", "loss")
         solves = {}
         if solver == "direct":
-            solves = dict(solves_forward=host_solves(vertices_from_normals, model, noisy),
-                          solves_grad_sum=host_solves(grad_sum, model, noisy, w),
-                          solves_grad_fit=host_solves(grad_fit, fit, theta))
+            solves = dict(solves_forward=host_calls(vertices_from_normals, model, noisy),
+                          solves_grad_sum=host_calls(grad_sum, model, noisy, w),
+                          solves_grad_fit=host_calls(grad_fit, fit, theta))
         rows.append(dict(base, bench="gradient", forward_s=t["forward"].min(), sum_s=t["sum"].min(),
                          loss_s=t["loss"].min(), grad_sum_s=t["grad_sum"].min(), grad_fit_s=t["grad_fit"].min(),
                          ratio_sum=ratio_sum, ratio_fit=ratio_fit, paired_sum=paired_sum, paired_fit=paired_fit,

@@ -10,7 +10,9 @@ from scipy.spatial.transform import Rotation
 import curvejax
 from curvejax import examples
 from curvejax.errors import OptionError
+from curvejax.pipeline import vertices_from_normals
 from curvejax.sensitivity import rotate
+from curvejax.solvers.direct import host_calls
 
 BACKENDS = ("direct", "cg")
 
@@ -54,6 +56,17 @@ def test_sensitivity_matches_central_differences(coarse, backend):
         fd = np.stack([(turned(eps * e) - turned(-eps * e)) / (2 * eps) for e in np.eye(3)], -1)
         # measured: ~1e-8 (direct), ~1e-6 (cg, whose tolerance is 1e-13)
         assert np.linalg.norm(Jk - fd) <= 1e-4 * np.linalg.norm(Jk)
+
+
+def test_a_gradient_transposes_each_solve_once(coarse):
+    """Reverse mode adds one transposed back-substitution per forward one, with the same factor,
+    and nothing else on the host: 2 host solves for a re-solve, 4 for a gradient of a loss that
+    is not linear in the vertices (its cotangent needs them)."""
+    net, fns = coarse
+    model, n0 = fns["direct"].model, jnp.asarray(net.normals)
+    loss = lambda m, x: jnp.sum(vertices_from_normals(m, x) ** 2)  # noqa: E731
+    assert host_calls(vertices_from_normals, model, n0) == 2
+    assert host_calls(jax.jit(jax.value_and_grad(loss, argnums=1)), model, n0) == 4
 
 
 def test_cg_gradient_agrees_with_the_direct_solvers(coarse):

@@ -337,6 +337,13 @@ def _callback(host, handle, b, rows=None):
     return jax.pure_callback(returning, out, handle, b, vmap_method="expand_dims")
 
 
+def host_calls(jitted, *args) -> int:
+    """How many host callbacks (back-substitutions, each with its product) the compiled program
+    of ``jitted(*args)`` makes, ``jitted`` a ``jax.jit`` function: a static count, for tests
+    and benchmarks (a re-solve for new normals makes 2, a gradient 4)."""
+    return jitted.lower(*args).compile().as_text().count('python_cpu_callback"')
+
+
 def direct_solve(handle: jax.Array, b: jax.Array) -> jax.Array:
     """``A^-1 b`` for ``b (n,d)`` by back-substitution with the factor ``handle``."""
     return _callback(_host_solve, handle, b)
