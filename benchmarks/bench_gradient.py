@@ -5,8 +5,9 @@ a batch of normal sets under ``jax.vmap`` against a loop.
 
 Every time is the best of ``R`` rounds (default 20) after a warm-up call that compiles, so that
 other processes on a shared machine disturb it least; each gradient's ratio is printed twice,
-as the ratio of best times and as the median over rounds of the ratio within a round
-("paired": the two calls ran back to back). Cases:
+as the ratio of best times ("best") and as the median over rounds of the ratio within a round
+("paired": the two calls ran back to back, so a slow spell of the machine slows both; the
+steadier of the two, which the README quotes). Cases:
 
 - ``gradient``: ``jax.value_and_grad`` of ``sum(w * fn(n))`` with respect to the normals
   against one evaluation of that sum, a forward re-solve ``fn(n)`` (input normals -> vertices:
@@ -127,8 +128,8 @@ if __name__ == "__main__":
     ap.add_argument("--csv", default=None, help="also write the rows to this CSV file")
     a = ap.parse_args()
     rows = bench(a.quick, a.repeat)
-    print(f"{'case':17} {'solver':6} {'n':>6} | {'forward':>8} | {'sum':>8} {'grad sum':>8} {'ratio':>5} {'paired':>6} | "
-          f"{'fit loss':>8} {'grad fit':>8} {'ratio':>5} {'paired':>6} | host solves")
+    print(f"{'case':17} {'solver':6} {'n':>6} | {'forward':>8} | {'sum':>8} {'grad sum':>8} {'best':>5} {'paired':>6} | "
+          f"{'fit loss':>8} {'grad fit':>8} {'best':>5} {'paired':>6} | host solves")
     for r in (r for r in rows if r["bench"] == "gradient"):
         count = (f"{r['solves_forward']} / {r['solves_grad_sum']} / {r['solves_grad_fit']}"
                  if "solves_forward" in r else "-")
