@@ -8,6 +8,7 @@ exception is a bug of ours (status 1).
     ├── FormatError     a file that cannot be read as the format it claims
     ├── NetworkError    a readable network that cannot be surfaced
     ├── OptionError     an option value that is not allowed (a spacing too fine or too coarse)
+    │   └── SpacingError    a spacing too fine for the size guards
     └── SolveError      a numerical failure (no convergence, no constraints)
 
 Each carries the bare ``message`` and, where known, the ``path`` and 1-based ``line`` of the
@@ -51,6 +52,15 @@ class NetworkError(CurvejaxError):
 
 class OptionError(CurvejaxError):
     """An option (method, solver, spacing, ...) with a value that is not allowed."""
+
+
+class SpacingError(OptionError):
+    """A spacing too fine for one of the size guards; ``least`` is the finest spacing that guard
+    allows, so that the caller can suggest one that passes all of them."""
+
+    def __init__(self, message: str, least: float):
+        super().__init__(message)
+        self.least = float(least)
 
 
 class SolveError(CurvejaxError):

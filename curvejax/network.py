@@ -52,10 +52,22 @@ class Curve:
 @dataclass(frozen=True)
 class SourceLines:
     """Where a network stands in the file it was read from: the 1-based line of each point's row,
-    ``points (P,)``, and of each curve's index list, ``curves (C,)``."""
+    ``points (P,)``, and of each curve's index list, ``curves (C,)``. ``cut``: the file's last
+    line when it ends without a line break, as a file cut short does (else None)."""
 
     points: np.ndarray
     curves: np.ndarray
+    cut: int | None = None
+
+    def cut_short(self) -> str:
+        """What to suspect of a file that may be cut short (``cut`` is set): a sentence naming
+        its last line and the curve on it; empty otherwise."""
+        if self.cut is None:
+            return ""
+        on = np.flatnonzero(self.curves == self.cut)
+        what = f"curve {int(on[0])}" if on.size else "the data"
+        return (f"line {self.cut}, the file's last, ends without a line break, as a file cut short "
+                f"does: if it was, {what} on that line is incomplete; check the end of the file")
 
 
 @dataclass(frozen=True, eq=False)
@@ -141,13 +153,15 @@ class CurveNetwork:
         """
         if error.path is not None or self.source is None:
             return error
-        line = None
+        line, hint = None, ""
         if self.lines is not None:
             if error.point is not None and 0 <= error.point < len(self.lines.points):
                 line = int(self.lines.points[error.point])
             elif error.curve is not None and 0 <= error.curve < len(self.lines.curves):
                 line = int(self.lines.curves[error.curve])
-        return NetworkError(error.message, self.source, line, curve=error.curve, point=error.point)
+            hint = self.lines.cut_short() and f" (note: {self.lines.cut_short()})"
+        return NetworkError(error.message + hint, self.source, line, curve=error.curve,
+                            point=error.point)
 
     def median_spacing(self) -> float:
         """Median distance between consecutive samples over all curves: the default spacing."""

@@ -22,7 +22,6 @@ falls at least 3x within 60 steps.
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 import jax.numpy as jnp
@@ -34,7 +33,7 @@ import curvejax
 from curvejax import examples, metrics, viz
 from curvejax.calibrate import calibrate_normals
 
-from _experiment import write_csv
+from _experiment import arguments, write_csv
 
 NOISE_DEGREES = (5.0, 15.0, 30.0)
 #: The issue's bar: at least this improvement on the sphere at 15 degrees within BAR_STEPS.
@@ -154,11 +153,8 @@ def bar_row(rows) -> dict:
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--quick", action="store_true", help="coarser meshes, 60 steps, 2000 targets")
-    ap.add_argument("--out", type=Path, default=Path("paper_figs"))
-    ap.add_argument("--steps", type=int, default=None, help="optimiser steps (default 100; quick 60)")
-    a = ap.parse_args()
+    a = arguments(__doc__, lambda ap: ap.add_argument(
+        "--steps", type=int, default=None, help="optimiser steps (default 100; quick 60)"))
     rows = run(a.quick, a.out, a.steps)
     print(f"{'shape':6} {'deg':>4} {'n_free':>6} {'exact':>9} {'before':>9} {'at 60':>9} {'after':>9} "
           f"{'gain':>6} {'fit0':>9} {'fit1':>9} {'ang0':>5} {'ang1':>5} {'steps':>5} {'s':>6}")

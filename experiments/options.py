@@ -9,7 +9,6 @@ and, once per shape, the biharmonic V*. This is the measurement behind surface()
 
 from __future__ import annotations
 
-import argparse
 import itertools
 from pathlib import Path
 
@@ -17,7 +16,7 @@ from tqdm import tqdm
 
 import curvejax
 from curvejax import examples, metrics
-from _experiment import write_csv
+from _experiment import arguments, write_csv
 
 SHAPES = {
     "sphere": (lambda quick: examples.sphere(spacing=0.05 if quick else 0.0255), metrics.sphere_distance),
@@ -44,10 +43,7 @@ def run(quick: bool = False, out: Path = Path("paper_figs")) -> list[dict]:
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--out", type=Path, default=Path("paper_figs"))
-    a = ap.parse_args()
+    a = arguments(__doc__)
     for r in run(a.quick, a.out):
         print(f"{r['shape']:6} {r['laplacian']:7} {r['curvature']:6} {r['energy']:7} {r['method']:10} "
               f"n_free={r['n_free']:6} rms={r['rms']:.5f} max={r['max']:.5f}")

@@ -19,7 +19,6 @@ on a log scale. Writes to DIR (default paper_figs/):
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 import jax
@@ -30,9 +29,9 @@ from tqdm import tqdm
 import curvejax
 from curvejax import examples, viz
 from curvejax.geometry import tangent_basis
-from curvejax.sensitivity import rotate
+from curvejax.jacobians import rotate
 
-from _experiment import write_csv
+from _experiment import arguments, write_csv
 
 SHAPES = {
     "sphere": lambda spacing=None: examples.sphere(spacing=spacing or examples.SPHERE_SPACING),
@@ -152,10 +151,7 @@ def run(quick: bool = False, out: Path = Path("paper_figs")):
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--quick", action="store_true", help="coarser meshes for the maps; checks on the sphere only")
-    ap.add_argument("--out", type=Path, default=Path("paper_figs"))
-    a = ap.parse_args()
+    a = arguments(__doc__)
     maps, checks = run(a.quick, a.out)
     for r in maps:
         print(f"{r['shape']:6} {r['normal']:16} point {r['point']:4d}: max |J| {r['max_magnitude']:.3g}, "

@@ -12,7 +12,6 @@ approach the paper's numbers). Sizes are Table 1's (``--quick``: coarser spacing
 
 from __future__ import annotations
 
-import argparse
 import itertools
 import sys
 import time
@@ -32,7 +31,7 @@ from curvejax.operators import laplacian_and_areas
 from curvejax.propagate import biharmonic_matrix, split
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # for _experiment, also under runpy
-from _experiment import write_csv  # noqa: E402
+from _experiment import arguments, write_csv  # noqa: E402
 
 
 @dataclass(frozen=True)
@@ -271,10 +270,7 @@ VARIANT_NOTE = (
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--quick", action="store_true", help="coarser spacing (under two minutes)")
-    ap.add_argument("--out", type=Path, default=Path("paper_figs"))
-    a = ap.parse_args()
+    a = arguments(__doc__)
     t = time.perf_counter()
     run(a.quick, a.out)
     print((a.out / "table1.md").read_text())

@@ -40,7 +40,8 @@ def test_hausdorff_of_a_known_offset():
     Fp = scipy.spatial.Delaunay(P[:, :2]).simplices
     Q = P + [0, 0, 0.3]
     assert metrics.hausdorff(P, Fp, Q, Fp) == pytest.approx(0.3, abs=1e-12)
-    assert metrics.hausdorff(P, Fp, P, Fp) == 0.0
+    # zero to rounding: a vertex's distance to its own triangles goes through its projection
+    assert metrics.hausdorff(P, Fp, P, Fp) <= 4 * np.finfo(float).eps
 
 
 def test_hausdorff_is_point_to_triangle():

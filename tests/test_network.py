@@ -187,8 +187,11 @@ def test_slightly_long_normals_are_normalised_silently(scale):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         net = CurveNetwork(P, M, curves)
-    assert abs(np.linalg.norm(net.normals[3]) - 1) < 1e-15
-    np.testing.assert_allclose(net.normals[3], N[3], rtol=0, atol=2e-16)
+    # normalising is exact to rounding, a few units in the last place: how many depends on the
+    # machine's vector instructions (numpy's norm), so compare to a few eps, not bits
+    eps = np.finfo(float).eps
+    assert abs(np.linalg.norm(net.normals[3]) - 1) <= 4 * eps
+    np.testing.assert_allclose(net.normals[3], N[3], rtol=0, atol=4 * eps)
     assert np.array_equal(net.normals[np.arange(len(P)) != 3], N[np.arange(len(P)) != 3])
 
 
@@ -201,7 +204,7 @@ def test_non_unit_normals_warn_and_are_normalised(scale):
     with pytest.warns(UserWarning, match=r"point 7 has length"):
         net = CurveNetwork(P, M, curves)
     np.testing.assert_allclose(np.linalg.norm(net.normals, axis=1), 1.0, rtol=0, atol=1e-15)
-    np.testing.assert_allclose(net.normals[7], N[7], rtol=0, atol=4e-16)
+    np.testing.assert_allclose(net.normals[7], N[7], rtol=0, atol=4 * np.finfo(float).eps)
 
 
 def test_warning_threshold_is_relative_1e_3():

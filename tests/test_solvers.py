@@ -11,7 +11,7 @@ import curvejax  # noqa: F401
 from curvejax.errors import SolveError
 from curvejax.operators import laplacian_and_areas, to_scipy
 from curvejax.propagate import biharmonic_matrix, split
-from curvejax.solvers import check_converged, solve, spd_system
+from curvejax.solvers import check_converged, raised_as_solve_error, solve, spd_system
 
 
 @pytest.fixture(scope="module")
@@ -59,12 +59,67 @@ def test_vmap_matches_loop(biharmonic_block, backend):
 
 
 def test_cg_not_converged_raises(biharmonic_block):
+    """An unconverged CG solve raises where it runs (inside the compiled program), as the one-line
+    SolveError under :func:`raised_as_solve_error`; the host-side check reports the residual."""
     keep = []
     s = spd_system(biharmonic_block, "cg", keep, max_steps=5)
     b = jnp.ones((biharmonic_block.shape[0], 3))
-    x = solve(s, b)
-    with pytest.raises(SolveError, match="did not converge.*5 iterations"):
-        check_converged(s, x, b, "test")
+    with pytest.raises(jax.errors.JaxRuntimeError, match="did not converge.*limit of 5 iterations"):
+        solve(s, b).block_until_ready()
+    with pytest.raises(SolveError, match="^the CG solve did not converge.*limit of 5 iterations.*"
+                                         "solver='direct'"), raised_as_solve_error():
+        solve(s, b).block_until_ready()
+    # the host-side check after the fact (surface() runs it too): a solution far off
+    with pytest.raises(SolveError, match="did not converge \\(relative residual 1\\).*5 iterations"):
+        check_converged(s, jnp.zeros_like(b), b, "test")
+
+
+def _with_cg_limit(model, max_steps):
+    """``model`` (a ``pipeline.Model``) whose CG systems stop after ``max_steps`` iterations."""
+    from dataclasses import replace
+
+    def limited(p):
+        return replace(p, system=replace(p.system, max_steps=max_steps))
+
+    es = model.energy
+    return replace(model, normals=limited(model.normals),
+                   energy=replace(es, solution=limited(es.solution)))
+
+
+def test_unconverged_cg_inside_grad_raises():
+    """A CG limit too small for the reverse pass's solves raises inside ``jax.grad`` (where no host
+    check runs after the fact) and, through the API, as a SolveError."""
+    from curvejax import calibrate_normals, examples, normals_to_vertices
+    from curvejax.pipeline import vertices_from_normals
+
+    net = examples.sphere()
+    fn, n0 = normals_to_vertices(net, spacing=0.25, solver="cg")
+    w = jnp.asarray(np.random.default_rng(3).standard_normal(fn(n0).shape))
+    loss = lambda model, n: jnp.sum(w * vertices_from_normals(model, n))  # noqa: E731
+    targets = np.asarray(fn(n0))[::20]
+    good = jax.jit(jax.grad(loss, argnums=1))(fn.model, n0)  # the full limit converges
+    assert np.isfinite(np.asarray(good)).all() and np.abs(good).max() > 0
+    with pytest.raises(jax.errors.JaxRuntimeError, match="CG solve did not converge.*limit of 3 "):
+        jax.jit(jax.grad(loss, argnums=1))(_with_cg_limit(fn.model, 3), n0).block_until_ready()
+    fn.model = _with_cg_limit(fn.model, 3)
+    with pytest.raises(SolveError, match="CG solve did not converge.*limit of 3 iterations"):
+        calibrate_normals(net, targets, fn=fn, steps=2)
+
+
+def test_direct_solve_of_non_finite_input_raises(lilium):
+    """NaN normals reach the direct solver's host call, which refuses them rather than returning
+    NaN vertices: inside jit as a runtime error, through the API as a SolveError."""
+    from curvejax import normals_to_vertices
+
+    fn, n0 = normals_to_vertices(lilium)
+    bad = n0.at[7].set(jnp.nan)
+    with pytest.raises(jax.errors.JaxRuntimeError, match="non-finite values.*input normals"):
+        fn(bad).block_until_ready()
+    with pytest.raises(SolveError, match="^a direct solve was given non-finite values"):
+        fn.surface(bad)
+    g = jax.grad(lambda n: jnp.sum(fn(n) ** 2))
+    with pytest.raises(jax.errors.JaxRuntimeError, match="non-finite values"):
+        g(bad).block_until_ready()
 
 
 @pytest.mark.parametrize("factorizer", ["pardiso", "cholespy"])

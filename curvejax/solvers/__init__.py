@@ -16,6 +16,9 @@ callback each way, and the reverse pass multiplies by a stored ``C^T`` (``autodi
 
 from __future__ import annotations
 
+import logging
+import re
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import partial
 
@@ -26,7 +29,7 @@ import scipy.sparse as sp
 from jax.experimental import sparse as jsparse
 
 from ..autodiff import linear_map
-from ..errors import OptionError, SolveError
+from ..errors import CurvejaxError, OptionError, SolveError
 from ..operators import SparseMap, from_scipy
 from .cg import cg_solve
 from .direct import (CholeskyFactor, FactoredProduct, direct_matvec, direct_solve, product_apply,
@@ -51,6 +54,35 @@ CG_ADJOINT_TOL = 1e-9
 #: CG's iteration limit with the multilevel preconditioner (it needs about a hundred); with
 #: Jacobi the limit is ten times the number of unknowns.
 CG_MAX_STEPS_MG = 2000
+
+
+@contextmanager
+def raised_as_solve_error():
+    """Turn the runtime errors that solves raise inside compiled programs (CG that did not
+    converge, ``cg.py``; a direct solve's non-finite values or a freed factor, ``direct.py``)
+    into the :class:`SolveError` they stand for, so that the API and the CLI report them as one
+    line; any other error passes unchanged. Inside a user's own ``jit``/``grad`` they arrive
+    as ``jax.errors.JaxRuntimeError`` carrying the same message."""
+    # JAX logs the traceback of a failed callback before raising: the error raised here says
+    # all of it, in one line
+    callback_log = logging.getLogger("jax._src.callback")
+    quiet = lambda record: False  # noqa: E731
+    callback_log.addFilter(quiet)
+    try:
+        yield
+    except CurvejaxError:
+        raise
+    except Exception as e:  # noqa: BLE001  JaxRuntimeError, or (seen once) a ValueError from XLA
+        found = _SOLVE_ERROR_IN_TRACE.search(str(e))
+        if found is None:
+            raise
+        raise SolveError(found.group(1).strip()) from None
+    finally:
+        callback_log.removeFilter(quiet)
+
+
+# how XLA shows the Python exception a callback raised: its class name, then its message
+_SOLVE_ERROR_IN_TRACE = re.compile(r"(?:SolveError|EquinoxRuntimeError): ([^\n]+)")
 
 
 def default_backend() -> str:

@@ -3,13 +3,22 @@
 This path runs on accelerators and batches under ``vmap``. Convergence is tested in lineax's
 element-wise form, ``|r_i| <= tol * max|b|`` and the same for the last step, after scaling the
 right-hand side to unit maximum.
+
+A solve that stops short (its iteration limit, or a breakdown) raises inside the compiled
+program, as lineax's ``throw=True`` would, but with a message that says what to do: under
+``jit``, ``grad`` or ``vmap`` there is no later point at which the host could check.
 """
 
 from __future__ import annotations
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import lineax as lx
+
+#: The start of the message of a CG solve that did not converge (``solvers.raised_as_solve_error``
+#: turns the runtime error that carries it into a :class:`~curvejax.errors.SolveError`).
+NOT_CONVERGED = "the CG solve did not converge"
 
 
 def cg_solve(matvec, precondition, b: jax.Array, x0: jax.Array | None, tol: float,
@@ -17,7 +26,8 @@ def cg_solve(matvec, precondition, b: jax.Array, x0: jax.Array | None, tol: floa
     """Solve ``A x = b`` for ``b (n,d)`` by CG: ``(x, steps)``.
 
     ``matvec`` applies ``A``, ``precondition`` an SPD approximation of ``A^-1``; ``x0`` is a warm
-    start (None: zero).
+    start (None: zero). Raises at run time (a ``jax.errors.JaxRuntimeError`` whose message
+    starts with :data:`NOT_CONVERGED`) when lineax reports anything but success.
     """
     scale = jnp.maximum(jnp.max(jnp.abs(b)), jnp.finfo(b.dtype).tiny)
     structure = jax.ShapeDtypeStruct(b.shape, b.dtype)
@@ -28,4 +38,7 @@ def cg_solve(matvec, precondition, b: jax.Array, x0: jax.Array | None, tol: floa
         options["y0"] = x0 / scale
     solver = lx.CG(rtol=tol, atol=tol, max_steps=max_steps)
     sol = lx.linear_solve(A, b / scale, solver, options=options, throw=False)
-    return sol.value * scale, sol.stats["num_steps"]
+    x = eqx.error_if(sol.value, sol.result != lx.RESULTS.successful,
+                     f"{NOT_CONVERGED}: it stopped at its limit of {max_steps} iterations "
+                     f"(relative tolerance {tol:g}); use solver='direct', or a coarser spacing")
+    return x * scale, sol.stats["num_steps"]

@@ -301,11 +301,25 @@ def _on_host(apply):
         b.flags.writeable = False  # XLA's own buffer (buffer_callback): read only
         n = b.shape[-2]
         cols = np.moveaxis(b, -2, 0).reshape(n, -1)
-        x = np.asarray(apply(obj, cols)).reshape(out.shape[-2:-1] + b.shape[:-2] + b.shape[-1:])
+        x = np.asarray(apply(obj, cols))
+        if not np.isfinite(x).all():
+            # raised here, inside the compiled program: under jit or grad the host gets no
+            # later look at the result
+            raise SolveError(_non_finite(b))
+        x = x.reshape(out.shape[-2:-1] + b.shape[:-2] + b.shape[-1:])
         # a batch of handles (one factor: registered checks) over one b shares one result
         out[...] = np.moveaxis(x, 0, -2)
 
     return host
+
+
+def _non_finite(b: np.ndarray) -> str:
+    """Why a host solve gave non-finite values: its input, or the matrix."""
+    if not np.isfinite(b).all():
+        return ("a direct solve was given non-finite values (NaN or inf in the input normals, or "
+                "in the cotangents a gradient sends back); check the arrays passed in")
+    return ("a direct solve gave non-finite values from finite input: the matrix may be singular; "
+            "check the mesh for degenerate triangles or patches")
 
 
 _host_solve = _on_host(lambda factor, B: factor.solve(B))
