@@ -15,9 +15,16 @@ The first two are SPD systems of the same shape as the final solve of ours
 (``Q_ff V_f = -Q_fc X_c``, :func:`baseline_matrices`), so the pipeline eliminates, factorises
 and solves them with the same differentiable solvers. ``method4`` is an indefinite KKT system,
 factorised with SciPy's sparse LU on the host: it is not part of the differentiable map.
+
+A peer of another kind, :func:`poisson`: screened Poisson reconstruction (Kazhdan and Hoppe,
+ACM ToG 2013) of the network's oriented samples, the surface a user would get from the same
+input (points and normals) with a standard tool. It does not interpolate the curves and makes
+its own mesh; it runs through pymeshlab, an optional extra (``pip install 'curvejax[poisson]'``).
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import igl
 import jax.numpy as jnp
@@ -31,6 +38,12 @@ from .propagate import biharmonic_matrix, split
 from .solvers import default_backend, spd_system, solve
 
 BASELINES = ("biharmonic", "triharmonic", "method4")
+#: Peers that make their own mesh from the network's oriented samples (:func:`poisson`).
+PEERS = ("poisson",)
+#: Screened Poisson's octree depth and point (screening) weight, chosen by the sweep of
+#: ``experiments/realshapes.py`` (``paper_figs/realshapes_poisson_sweep.csv``; README).
+POISSON_DEPTH = 9
+POISSON_POINT_WEIGHT = 4.0
 #: Baselines solved on the host (SciPy) after the curvature, outside the JAX map of the normals.
 HOST_BASELINES = ("method4",)
 #: ``Delta v = b1`` is imposed at a curve vertex only when at least this many of its neighbours
@@ -149,3 +162,68 @@ def harmonic(V: np.ndarray, F: np.ndarray, b: np.ndarray, bc: np.ndarray, k: int
     W[b] = bc
     W[free] = np.asarray(solve(system, jnp.asarray(-(Q[free][:, b] @ bc))))
     return W[:, 0] if vector else W
+
+
+class PoissonMesh(NamedTuple):
+    """:func:`poisson`'s surface: ``vertices (n,3)``, ``faces (m,3)``, unit vertex ``normals
+    (n,3)`` and the ``density (n,)`` of the samples around each vertex."""
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    normals: np.ndarray
+    density: np.ndarray
+
+
+def poisson(points: np.ndarray, normals: np.ndarray, depth: int = POISSON_DEPTH,
+            point_weight: float = POISSON_POINT_WEIGHT, trim: float | None = None,
+            threads: int = 1) -> PoissonMesh:
+    """Screened Poisson reconstruction of oriented points ``(k,3)``: a :class:`PoissonMesh`.
+
+    Solves for the indicator function ``chi`` whose gradient fits the normal field of
+    ``points (k,3)``, ``normals (k,3)``, screened by ``point_weight * sum_i chi(p_i)^2`` (Kazhdan
+    and Hoppe 2013, the screening term), on an octree of at most ``depth`` levels over 1.1 times
+    the points' bounding cube, and returns its 1/2 level set (pymeshlab's
+    ``generate_surface_reconstruction_screened_poisson``, one thread by default so that the
+    result does not depend on scheduling). ``density`` is MeshLab's per-vertex estimate of the
+    samples' density (its vertex quality): low far from the samples.
+
+    Where the samples leave the surface open, the level set closes it up inside that box (and
+    is cut by the box's faces beyond). ``trim``: for open networks, remove the fraction ``trim``
+    of the vertices that are least dense (below the ``trim``-quantile of ``density``) with
+    their faces, as Poisson users do; None keeps them.
+    """
+    P = np.array(points, dtype=np.float64, order="C")
+    N = np.array(normals, dtype=np.float64, order="C")
+    if P.ndim != 2 or P.shape[1] != 3 or N.shape != P.shape or len(P) < 4:
+        raise OptionError(f"poisson needs points and normals (k,3), k >= 4; got {P.shape} and {N.shape}")
+    if int(depth) != depth or not 1 <= depth <= 16 or not point_weight >= 0:
+        raise OptionError(f"poisson needs an integer depth in 1..16 and a point weight >= 0; got "
+                          f"{depth} and {point_weight}")
+    if trim is not None and not 0 <= trim < 1:
+        raise OptionError(f"poisson's trim is a fraction of the vertices in [0, 1); got {trim}")
+    try:
+        import pymeshlab
+    except ImportError as e:
+        raise OptionError("method 'poisson' needs pymeshlab, an optional extra: "
+                          "pip install 'curvejax[poisson]'") from e
+    N = N / np.linalg.norm(N, axis=1, keepdims=True)
+    ms = pymeshlab.MeshSet()
+    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=P, v_normals_matrix=N))
+    ms.generate_surface_reconstruction_screened_poisson(depth=int(depth), pointweight=float(point_weight),
+                                                        threads=int(threads))
+    m = ms.current_mesh()
+    V, F = m.vertex_matrix().astype(float), m.face_matrix().astype(np.int64)
+    density = m.vertex_scalar_array().astype(float)
+    normals_out = m.vertex_normal_matrix().astype(float)
+    if trim is not None:
+        keep = density >= np.quantile(density, trim)
+        F = F[keep[F].all(1)]
+        used = np.unique(F)
+        remap = np.full(len(V), -1)
+        remap[used] = np.arange(len(used))
+        V, F, density, normals_out = V[used], remap[F], density[used], normals_out[used]
+    if not len(F):
+        raise SolveError(f"screened Poisson left no triangle (depth {depth}, point weight {point_weight}, "
+                         f"trim {trim}); lower the trim, or give more samples")
+    normals_out /= np.linalg.norm(normals_out, axis=1, keepdims=True)
+    return PoissonMesh(V, F, normals_out, density)

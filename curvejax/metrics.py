@@ -2,14 +2,22 @@
 Table 1's summaries, and the per-vertex maps of Figure 5 (mean curvature, normal deviation).
 
 Figure 5's fourth measure, isophotes, is a picture rather than a number: ``viz.isophotes``.
+
+For networks with a reference mesh in another frame (the lilium: ``lilium.off`` is a rigid
+motion away from ``lilium.net``), :func:`rigid_align` brings the network onto the reference
+first (ICP), and :func:`percent_distance` measures in % of the reference's bounding-box
+diagonal, the unit of the real-shape table.
 """
 
 from __future__ import annotations
 
 import igl
 import numpy as np
+from scipy.spatial.transform import Rotation
 
+from .align import kabsch
 from .curvature import cotan_mean_curvature_vectors
+from .errors import OptionError
 
 
 def sphere_distance(V: np.ndarray, radius: float = 1.0, center=(0.0, 0.0, 0.0)) -> np.ndarray:
@@ -78,3 +86,66 @@ def normal_angle(N: np.ndarray, V: np.ndarray, F: np.ndarray) -> np.ndarray:
     N = N / np.linalg.norm(N, axis=1, keepdims=True)
     cos = np.einsum("ij,ij->i", N, vertex_normals(V, F))
     return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+
+def percent_distance(P: np.ndarray, V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """``d (k,)``: distance from each point ``P (k,3)`` to the mesh ``V, F`` in percent of the
+    bounding-box diagonal of the mesh's vertices that its faces use."""
+    used = V[np.unique(np.asarray(F, np.int64))]
+    return 100.0 * point_mesh_distance(P, V, F) / np.linalg.norm(used.max(0) - used.min(0))
+
+
+#: Point-to-point ICP steps before the point-to-plane ones (:func:`rigid_align`).
+_POINT_STEPS = 5
+
+
+def rigid_align(P: np.ndarray, V: np.ndarray, F: np.ndarray, steps: int = 100, tol: float = 1e-13):
+    """``(R (3,3), t (3,), d (k,))``: the rigid motion ``x -> R x + t`` that brings the points
+    ``P (k,3)`` (a network's) onto the mesh ``V (n,3), F (m,3)`` (its reference), and the
+    distances ``d`` of the moved points to the mesh.
+
+    ICP against the mesh's closest points (libigl's AABB tree): a few point-to-point steps
+    (Besl and McKay 1992; each the least-squares rotation of the matched pairs, SciPy's
+    ``Rotation.align_vectors``), robust from afar, then point-to-plane Gauss-Newton steps (Chen and Medioni 1992: the distance along the
+    closest face's normal, linearised in the rotation), which converge where point-to-point
+    ICP slides slowly along the surface, until the motion changes by less than ``tol`` (in
+    units of the points' size). It starts from the translation of the centroids and from the
+    four proper rotations that map the principal axes of ``P`` to those of the mesh's vertices
+    (the axes' signs are what principal axes do not tell), and keeps the best.
+    """
+    P, V, F = np.asarray(P, float), np.asarray(V, float), np.asarray(F, np.int64)
+    if P.ndim != 2 or P.shape[1] != 3 or len(P) < 3:
+        raise OptionError(f"rigid_align needs at least three points (k,3); got {P.shape}")
+    used = V[np.unique(F)]
+    cp, cv = P.mean(0), used.mean(0)
+    size = np.sqrt(np.mean(np.sum((P - cp) ** 2, 1)))
+    face_n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    face_n /= np.maximum(np.linalg.norm(face_n, axis=1, keepdims=True), 1e-300)
+    starts = [np.eye(3)]
+    ep = np.linalg.eigh(np.cov((P - cp).T))[1]
+    ev = np.linalg.eigh(np.cov((used - cv).T))[1]
+    for signs in ((1, 1, 1), (1, -1, -1), (-1, 1, -1), (-1, -1, 1)):
+        R = ev @ np.diag(signs) @ ep.T
+        starts.append(R if np.linalg.det(R) > 0 else ev @ np.diag(signs) @ np.diag([1, 1, -1]) @ ep.T)
+    best = None
+    for R in starts:
+        t = cv - R @ cp
+        for step in range(steps):
+            X = P @ R.T + t
+            sq, face, C = igl.point_mesh_squared_distance(X, V, F)
+            if step < _POINT_STEPS:
+                R, t = kabsch(P, C)
+                continue
+            n = face_n[face]
+            # (X + w x (X - c) + u - C) . n = 0 in the small rotation w and shift u
+            c = X.mean(0)
+            A = np.hstack([np.cross(X - c, n), n])
+            x = np.linalg.lstsq(A, np.einsum("ij,ij->i", C - X, n), rcond=None)[0]
+            dR = Rotation.from_rotvec(x[:3]).as_matrix()
+            R, t = dR @ R, dR @ (t - c) + c + x[3:]
+            if np.linalg.norm(x[:3]) * size + np.linalg.norm(x[3:]) < tol * size:
+                break
+        d = point_mesh_distance(P @ R.T + t, V, F)
+        if best is None or np.mean(d**2) < np.mean(best[2] ** 2):
+            best = (R, t, d)
+    return best

@@ -19,7 +19,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.interpolate import CubicSpline, PPoly
 
-from .errors import NetworkError, OptionError
+from .errors import NetworkError, OptionError, SpacingError
 from .network import CurveNetwork
 
 #: arc length is integrated with this many sub-steps per input interval.
@@ -28,6 +28,11 @@ _ARC_SUBSTEPS = 16
 MAX_VERTICES = 4_000_000
 #: A segment's spline may be at most this many times as long as its samples' polyline.
 MAX_STRETCH = 2.0
+#: The fewest intervals a segment gets, whatever the spacing: 2 between two different nodes,
+#: 3 on a loop from a node back to itself. Every cycle then has at least three vertices (a
+#: cycle runs along one loop segment or along two or more segments), so a patch shorter than the
+#: spacing is sampled more finely, locally, instead of stopping the run.
+MIN_INTERVALS, MIN_LOOP_INTERVALS = 2, 3
 
 
 @dataclass(frozen=True)
@@ -82,10 +87,15 @@ class Resampling:
 def resample(net: CurveNetwork, spacing: float) -> Resampling:
     """Split ``net`` into segments and resample each uniformly in arc length at ``spacing``.
 
-    A segment of arc length ``l`` gets ``max(1, round(l / spacing))`` equal intervals.
+    A segment of arc length ``l`` gets ``max(m, round(l / spacing))`` equal intervals, with
+    ``m`` = :data:`MIN_INTERVALS` (:data:`MIN_LOOP_INTERVALS` for a loop from a node back to
+    itself): segments shorter than about ``1.5 spacing`` are sampled more finely, so that every
+    cycle of the network bounds at least three vertices at any spacing.
     """
     if not (np.isfinite(spacing) and spacing > 0):
-        raise OptionError(f"spacing must be a positive number; got {spacing}")
+        raise OptionError(f"spacing must be a positive number; got {spacing}. Leave it out for the "
+                          f"default, the median input sample spacing ({net.median_spacing():.3g} "
+                          "for this network)")
     nodes = net.nodes
     node_vid = np.full(len(net.points), -1, dtype=np.int64)
     node_vid[nodes] = np.arange(len(nodes))
@@ -98,16 +108,16 @@ def resample(net: CurveNetwork, spacing: float) -> Resampling:
         _check_stretch(ci, samples, spline)
     length = sum(s.arc[-1] for s in splines)
     if length / spacing > MAX_VERTICES / 8:
-        raise OptionError(
+        raise SpacingError(
             f"spacing {spacing:.4g} would put about {length / spacing:.3g} vertices on the curves "
-            f"alone; use a spacing of {8 * length / MAX_VERTICES:.3g} or more"
-        )
+            f"alone; use a spacing of {round_up(8 * length / MAX_VERTICES)} or more",
+            8 * length / MAX_VERTICES)
 
     rows, cols, vals = [np.arange(len(nodes))], [nodes], [np.ones(len(nodes))]
     count = len(nodes)
     segments = []
     for (ci, curve, samples), spline in zip(runs, splines):
-        W, tangents = _segment_resampling(spline, spacing)
+        W, tangents = _segment_resampling(spline, spacing, _is_loop(samples))
         inner = np.arange(count, count + len(W) - 2)
         count += len(inner)
         r, c = np.nonzero(W[1:-1])
@@ -170,6 +180,13 @@ def _segment_spline(X: np.ndarray, loop: bool) -> _Spline:
     return _Spline(t, basis, speed, fine, arc)
 
 
+def round_up(x: float, digits: int = 3) -> str:
+    """``x`` rounded up to ``digits`` significant digits, as text: a bound that, as printed,
+    still passes the check it comes from."""
+    e = int(np.floor(np.log10(x))) - digits + 1
+    return f"{np.ceil(x / 10.0**e) * 10.0**e:.{digits}g}"
+
+
 def _check_stretch(ci: int, samples: np.ndarray, spline: _Spline):
     """A spline much longer than its samples' polyline does not follow them: it overshoots
     around a sample far off the curve, or samples that double back."""
@@ -184,14 +201,14 @@ def _check_stretch(ci: int, samples: np.ndarray, spline: _Spline):
         )
 
 
-def _segment_resampling(spline: _Spline, spacing: float):
+def _segment_resampling(spline: _Spline, spacing: float, loop: bool):
     """Resampling weights ``W (r,k)`` of one segment with ``k`` input samples ``X (k,3)``.
 
     ``W @ X`` are the resampled points, first and last rows exactly the end nodes. Returns also
     the unit tangents pointing into the segment at its two ends.
     """
     t, arc = spline.t, spline.arc
-    n_int = max(1, int(round(arc[-1] / spacing)))
+    n_int = max(MIN_LOOP_INTERVALS if loop else MIN_INTERVALS, int(round(arc[-1] / spacing)))
     # Points uniformly spaced in arc length: the arc length inverted on the fine grid.
     t_out = np.interp(np.linspace(0, arc[-1], n_int + 1), arc, spline.fine)
     t_out[0], t_out[-1] = t[0], t[-1]

@@ -24,9 +24,9 @@ import triangle
 from scipy.spatial import cKDTree
 
 from .cycles import Cycles, describe_cycle
-from .errors import NetworkError, OptionError
+from .errors import NetworkError, OptionError, SpacingError
 from .geometry import tangent_basis
-from .resample import MAX_VERTICES, Resampling
+from .resample import MAX_VERTICES, Resampling, round_up
 
 #: Triangle's area bound, in units of h^2. With MIN_ANGLE = 30 it makes the mean edge of the
 #: interior triangles equal to h (1.005 h on Table 1's sphere at h = 0.0255, 19525 free vertices;
@@ -126,11 +126,21 @@ def tessellate(rs: Resampling, cycles: Cycles) -> Tessellation:
 def _check_size(area: float, h: float):
     n = area / (_AREA_PER_VERTEX * h**2)
     if n > MAX_VERTICES:
-        h_ok = h * np.sqrt(n / (MAX_VERTICES / 4))
-        raise OptionError(
+        h_ok = least_spacing(area)
+        raise SpacingError(
             f"spacing {h:.4g} would make about {n:.3g} vertices, more than the {MAX_VERTICES:.0e} "
-            f"curvejax builds; use a spacing of {h_ok:.3g} or more (about 1e6 vertices)"
-        )
+            f"curvejax builds; use a spacing of {round_up(h_ok)} or more (about 1e6 vertices)", h_ok)
+
+
+def least_spacing(area: float) -> float:
+    """The spacing that makes about a million vertices (a quarter of :data:`MAX_VERTICES`) on
+    patches of flat ``area`` in all: what a spacing error suggests."""
+    return float(np.sqrt(area / (_AREA_PER_VERTEX * MAX_VERTICES / 4)))
+
+
+def patches_area(rs: Resampling, cycles: Cycles) -> float:
+    """The patches' area in all, each cycle projected on its mean plane (the size guard's)."""
+    return sum(abs(_signed_area(_project(rs.points[loop], rs.normals[loop])[1])) for loop in cycles.loops)
 
 
 def _check_free_vertices(n_free: int, area: float, h: float):

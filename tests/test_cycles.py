@@ -5,7 +5,7 @@ import pytest
 
 from curvejax import examples as ex
 from curvejax.cycles import find_cycles
-from curvejax.errors import NetworkError, OptionError
+from curvejax.errors import NetworkError
 from curvejax.network import Curve, CurveNetwork
 from curvejax.resample import resample
 
@@ -251,14 +251,32 @@ def test_curve_along_the_node_normal():
 
 
 @pytest.mark.parametrize("boundary", [True, False])
-def test_spacing_longer_than_a_loop_is_refused_with_a_spacing_that_works(boundary):
-    """A circle of length 2 pi at spacing 10 would be one vertex: not a patch."""
+def test_a_loop_shorter_than_the_spacing_still_bounds_a_triangle(boundary):
+    """A circle of length 2 pi at spacing 10 would be one vertex; its one segment gets
+    ``MIN_LOOP_INTERVALS`` = 3 instead, equally spaced in arc length (a triangle inscribed in the
+    unit circle, sides sqrt(3))."""
     net = circle_net(boundary)
-    with pytest.raises(OptionError, match=r"^spacing 10 leaves the cycle through node 0 along curve 0 "
-                                          r"with 1 vertex\(es\).*use a spacing of 1.57 or less"):
-        traced(net, 10.0)
-    _, cyc = traced(net, 1.57)
-    assert min(len(loop) for loop in cyc.loops) == 4
+    rs, cyc = traced(net, 10.0)
+    assert [len(loop) for loop in cyc.loops] == [3] * len(cyc.loops)
+    X = rs.points[cyc.loops[0]]
+    np.testing.assert_allclose(np.linalg.norm(X, axis=1), 1.0, atol=1e-4)
+    np.testing.assert_allclose(np.linalg.norm(X - np.roll(X, 1, 0), axis=1), np.sqrt(3), atol=1e-3)
+
+
+def test_short_segments_are_sampled_more_finely_locally():
+    """At a spacing longer than the whole lens (two curves of length ~pi/2 and ~1.5 between two
+    nodes), each segment gets ``MIN_INTERVALS`` = 2: two cycles of four vertices, the middle
+    vertex of each curve half way along it. At a fine spacing the counts follow the spacing."""
+    net = lens(5.0)
+    rs, cyc = traced(net, 10.0)
+    assert sorted(len(loop) for loop in cyc.loops) == [4, 4]
+    for seg in rs.segments:
+        assert len(seg.vertices) == 3
+        a, m, b = rs.points[seg.vertices]
+        # half the arc length on either side: for these gently bent curves, nearly equal chords
+        assert abs(np.linalg.norm(m - a) - np.linalg.norm(b - m)) < 0.02
+    fine, _ = traced(net, 0.01)
+    assert [len(s.vertices) - 1 for s in fine.segments] == [round(s.length / 0.01) for s in fine.segments]
 
 
 # -- canonical order -----------------------------------------------------------------------

@@ -366,11 +366,12 @@ def test_triangle_splitting_a_crossing_boundary_is_an_error():
     assert len(P) > 4 and np.array_equal(P[:4], bow[[0, 2, 1, 3]])
 
 
-@pytest.mark.parametrize("net, spacing, suggested", [(ex.sphere(spacing=0.3), 100.0, 0.285),
-                                                     (ex.torus(spacing=0.5), 100.0, 1.57)])
+@pytest.mark.parametrize("net, spacing, suggested", [(ex.sphere(spacing=0.3), 100.0, 0.34),
+                                                     (ex.torus(spacing=0.5), 100.0, 1.73)])
 def test_spacing_leaving_no_free_vertex_suggests_one(net, spacing, suggested):
     """Every vertex on a curve: nothing to solve for. The suggestion aims at 100 free vertices from
-    the patches' flat areas at the coarse spacing (measured: sphere 120, torus 48)."""
+    the patches' flat areas at the coarse spacing, where each segment has its two intervals
+    (resample.MIN_INTERVALS; measured: sphere 65, torus 48)."""
     with pytest.raises(OptionError, match=rf"spacing 100 leaves no vertex inside the patches.*use a "
                                           rf"spacing of {suggested} or less"):
         discretize(net, spacing)
@@ -453,8 +454,13 @@ def test_tessellate_oversize_guard_suggests_a_spacing(oversize):
 def test_discretize_at_a_tiny_spacing_is_refused_before_resampling(monkeypatch):
     import curvejax.resample as rsm
 
-    def resampled(*a, **k):
-        raise AssertionError("a segment was resampled before the size guard")
+    original = rsm._segment_resampling
+
+    def resampled(spline, spacing, *a, **k):
+        # the suggestion that follows may resample at a coarse spacing, never at the refused one
+        if spacing < 1e-3:
+            raise AssertionError("a segment was resampled before the size guard")
+        return original(spline, spacing, *a, **k)
 
     monkeypatch.setattr(rsm, "_segment_resampling", resampled)
     with pytest.raises(OptionError, match=r"use a spacing of [0-9.e+-]+ or more"):
