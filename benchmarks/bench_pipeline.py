@@ -12,8 +12,9 @@ jit-compiled ``fn`` of ``normals_to_vertices``, warm); one gradient of a scalar 
 timing is the median of ``--runs`` rounds, each running ours, planar, igl, and ``BURST``
 re-solves and gradients back to back (their median) in turn.
 
-Writes DIR/bench_pipeline.json, DIR/bench_pipeline.md (default benchmarks/results/) and
-paper_figs/bench_scaling.png (time against vertices, log-log).
+Writes DIR/bench_pipeline.json, DIR/bench_pipeline.md and DIR/bench_scaling.png (time against
+vertices, log-log). Without ``--out``, a full run updates the committed results
+(benchmarks/results/, the picture in paper_figs/) and a ``--quick`` one writes to out/quick/.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import itertools
 import json
 import resource
 import statistics
+import sys
 import time
 from pathlib import Path
 
@@ -36,6 +38,13 @@ import curvejax
 from curvejax import examples
 from curvejax.pipeline import Problem, build_model, discretize, vertices_from_normals
 from curvejax.solvers import cg_iterations
+
+# the experiments' rule for default output folders (a quick run never replaces committed results)
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "experiments"))
+from _experiment import PAPER_FIGS, QUICK_OUT, output_folder  # noqa: E402
+
+#: The committed benchmark results.
+RESULTS = Path(__file__).resolve().parent / "results"
 
 #: (network builder, spacing that gives REF_VERTICES vertices in all); n ~ 1 / h^2.
 SHAPES = {
@@ -162,6 +171,8 @@ def plot(rows, path: Path):
         n = [r["n_vertices"] for r in rs]
         for key, style in (("total", "-o"), ("igl_harmonic", "--s"), ("resolve", ":^")):
             ax.loglog(n, [r[key] for r in rs], style, label=f"{shape}: {key.replace('_', ' ')}")
+    ax.set_title("Time against vertices: our surface() (total), igl.harmonic k=2, a re-solve\n"
+                 "(warm, median of the rounds; curvejax bench)", fontsize=9)
     ax.set_xlabel("vertices")
     ax.set_ylabel("seconds (median)")
     ax.grid(True, which="both", alpha=0.3)
@@ -186,19 +197,23 @@ def main(argv=None):
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--sizes", type=int, nargs="+", default=[2500, 10000, 40000, 160000])
     ap.add_argument("--shapes", nargs="+", default=list(SHAPES))
-    ap.add_argument("--out", type=Path, default=Path("benchmarks/results"))
+    ap.add_argument("--out", type=Path, default=None,
+                    help="output folder (default: benchmarks/results/ for a full run, out/quick/ for --quick)")
     a = ap.parse_args(argv)
+    picture = (a.out or (QUICK_OUT if a.quick else PAPER_FIGS)) / "bench_scaling.png"
+    a.out = output_folder(a.out, a.quick, RESULTS)
     sizes, runs = ([2500, 10000], 3) if a.quick else (a.sizes, a.runs)
     rows = [bench_one(shape, n, runs) for shape in a.shapes
             for n in tqdm(sizes, desc=f"bench {shape}")]
-    a.out.mkdir(parents=True, exist_ok=True)
     info = dict(rows=rows, backend=jax.default_backend(), devices=[str(d) for d in jax.devices()],
                 growth_exponent={s: growth_exponent(rows, s) for s in a.shapes})
     (a.out / "bench_pipeline.json").write_text(json.dumps(info, indent=2) + "\n")
-    md = markdown(rows) + "\nGrowth exponent of the total from 10k vertices on: " + ", ".join(
-        f"{s} n^{e:.2f}" for s, e in info["growth_exponent"].items()) + "\n"
+    md = markdown(rows)
+    growth = [f"{s} n^{e:.2f}" for s, e in info["growth_exponent"].items() if np.isfinite(e)]
+    if growth:  # a slope needs two sizes from 10k vertices on
+        md += "\nGrowth exponent of the total from 10k vertices on: " + ", ".join(growth) + "\n"
     (a.out / "bench_pipeline.md").write_text(md)
-    plot(rows, Path("paper_figs/bench_scaling.png"))
+    plot(rows, picture)
     print(md)
 
 

@@ -44,6 +44,9 @@ AMBIENT = 0.25
 #: width of the curves drawn by :func:`render`, as a fraction of the bounding-box diagonal
 #: (about 1.5 points in a default-sized picture).
 CURVE_WIDTH = 0.004
+#: the most a curve is lifted towards the camera where it runs near the silhouette (see
+#: :func:`_curve_lifts`), in curve widths.
+MAX_LIFT = 10.0
 
 
 # -- geometry ----------------------------------------------------------------------------------
@@ -115,6 +118,27 @@ def isophotes(V, F, N=None, light=(0.0, 0.0, 1.0), bands=12):
     l = _unit(np.asarray(light, dtype=float).reshape(3))
     theta = np.arccos(np.clip(N @ l, -1.0, 1.0))
     return (0.5 + 0.5 * np.cos(2.0 * bands * theta))[F].mean(axis=1)
+
+
+def _curve_lifts(curves, V, F, eye, base, width):
+    """How far to lift each point of ``curves`` (list of ``(k,3)``) towards the camera ``eye``
+    so that the depth sort draws its ribbon over the faces it lies on: ``base`` plus, where the
+    surface faces the camera at a grazing angle ``θ`` (its normal at the nearest vertex of
+    ``V (n,3)``, ``F (m,3)``), ``(width/2) tan θ``, capped at ``MAX_LIFT * width``. Within half a
+    ribbon's width of the curve the tangent plane comes that much nearer to the camera, so a
+    constant lift let the faces there cut bites out of curves near the silhouette."""
+    from scipy.spatial import cKDTree
+
+    N = vertex_normals(V, F)
+    tree = cKDTree(V)
+    lifts = []
+    for c in curves:
+        cos = N[tree.query(c)[1]] @ eye
+        tan = np.sqrt(np.clip(1 - cos**2, 0, 1)) / np.maximum(cos, 1e-12)
+        # back-facing points (cos <= 0) keep the base lift: the surface in front must hide them
+        extra = np.where(cos > 0, np.minimum(width / 2 * tan, MAX_LIFT * width), 0.0)
+        lifts.append(base + extra)
+    return lifts
 
 
 def _ribbons(curves, eye, width):
@@ -228,13 +252,14 @@ def render(path, V, F, *, values=None, cmap="viridis", clim=None, curves=None, t
     curves = [] if curves is None else [np.asarray(c, dtype=float) for c in curves]
     if curves:
         # Curves enter the face list as thin red ribbons, lifted towards the camera by a mean
-        # edge length: the collection's depth sort then draws them over the faces they lie on
-        # but hides them behind nearer parts of the surface (a separate line artist can only be
-        # all in front or all behind).
+        # edge length (more near the silhouette, _curve_lifts): the collection's depth sort then
+        # draws them over the faces they lie on but hides them behind nearer parts of the
+        # surface (a separate line artist can only be all in front or all behind).
         eye = _direction(*view)
         lift = np.linalg.norm(polygons[:, 1] - polygons[:, 0], axis=1).mean()
         width = CURVE_WIDTH * np.linalg.norm(V.max(axis=0) - V.min(axis=0))
-        ribbons = _ribbons([c + lift * eye for c in curves], eye, width)
+        lifts = _curve_lifts(curves, V, F, eye, lift, width)
+        ribbons = _ribbons([c + h[:, None] * eye for c, h in zip(curves, lifts)], eye, width)
         polygons = np.concatenate([polygons, ribbons])
         colors = np.concatenate([to_rgba_array(colors), np.tile(to_rgba("red"), (len(ribbons), 1))])
     # Edges in the face colour (1 pixel wide) close the hairline seams that antialiased faces
@@ -275,24 +300,25 @@ def render_network(path, points, curves_indices, normals=None, *, every=4, arrow
 def panel_grid(path, images, titles=None, ncols=None, *, dpi=150):
     """Combine the image files ``images`` into one grid figure at ``path`` and return ``path``:
     ``ncols`` columns (default ``min(4, len(images))``), row by row, each panel titled by
-    ``titles`` (same length, ``None`` entries for none). Panels keep the pixel size of the first
-    image at ``dpi``, so PNGs rendered at that dpi are not resampled."""
+    ``titles`` (same length, ``None`` entries for none); a ``None`` image leaves its cell empty.
+    Panels keep the pixel size of the first image at ``dpi``, so PNGs rendered at that dpi are
+    not resampled."""
     images = list(images)
-    if not images:
+    if not any(p is not None for p in images):
         raise OptionError("panel_grid needs at least one image")
     if titles is not None and len(titles) != len(images):
         raise OptionError(f"got {len(titles)} titles for {len(images)} images")
-    pixels = [imread(str(p)) for p in images]
+    pixels = [None if p is None else imread(str(p)) for p in images]
     ncols = ncols or min(4, len(images))
     nrows = math.ceil(len(images) / ncols)
-    h, w = pixels[0].shape[:2]
+    h, w = next(p for p in pixels if p is not None).shape[:2]
     title_room = 0.3 if titles is not None else 0.0
     fig = Figure(figsize=(ncols * w / dpi, nrows * (h / dpi + title_room)), dpi=dpi,
                  layout="constrained")
     axes = fig.subplots(nrows, ncols, squeeze=False).ravel()
     for i, ax in enumerate(axes):
         ax.set_axis_off()
-        if i < len(pixels):
+        if i < len(pixels) and pixels[i] is not None:
             ax.imshow(pixels[i])
             if titles is not None and titles[i]:
                 ax.set_title(titles[i])

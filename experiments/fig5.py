@@ -4,16 +4,18 @@ triharmonic, method (4) and our surfaces (paper Section 4.3).
 
     python experiments/fig5.py [--quick] [--out DIR]
 
-Writes into DIR (default paper_figs/) one PNG a panel, ``fig5_{shape}_{measure}_{method}.png``,
-the combined ``fig5.png`` (rows: the four measures of the sphere, then of the torus; columns:
-the methods in the paper's order) and ``fig5.csv``, a summary of every map. The surfaces are
-Table 1's (``table1.py``, same networks and spacings). Colour bars are shared by the four
-methods of a row, so that the panels of a row compare.
+Writes into DIR (default paper_figs/) one titled PNG a panel,
+``fig5_{shape}_{measure}_{method}.png``, the combined ``fig5.png`` (rows: the four measures of
+the sphere, then ours on its own colour scale, then the same for the torus; columns: the methods
+in the paper's order) and ``fig5.csv``, a summary of every map with its panel's colour limits.
+The surfaces are Table 1's (``table1.py``, same networks and spacings). Colour bars are shared
+by the four methods of a row, so that the panels of a row compare; ours is so much closer to
+the truth that on that scale its distance and normal-angle panels are nearly uniform, hence the
+extra row, ``fig5_{shape}_{measure}_ours_own.png``, with limits from ours alone.
 """
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -21,7 +23,7 @@ import numpy as np
 from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _experiment import write_csv  # noqa: E402
+from _experiment import arguments, write_csv  # noqa: E402
 from table1 import SHAPES, surfaces  # noqa: E402
 
 from curvejax import metrics, viz  # noqa: E402
@@ -40,6 +42,8 @@ MEASURES = {
 VIEWS = {"sphere": (25, -60), "torus": (40, -60)}
 LIGHT = (0.35, -0.55, 1.0)
 BANDS = {"sphere": 8, "torus": 6}
+#: the measures of the extra row: ours on its own colour scale (isophotes have no scale).
+OWN_SCALE = ("mean_curvature", "distance", "normal_angle")
 
 
 def maps(shape: str, s) -> dict[str, np.ndarray]:
@@ -68,33 +72,45 @@ def run(quick: bool = False, out: Path = Path("paper_figs")) -> list[Path]:
     for shape, method, net, s in surfaces(quick, desc="fig5 surfaces"):
         curves = [net.points[c.indices] for c in net.curves]
         results[shape, method] = (s, maps(shape, s), curves)
-    panels, titles, summary = [], [], []
-    jobs = [(shape, measure, method) for shape in SHAPES for measure in MEASURES for method in ORDER]
+    panels, summary = [], []
+    # (shape, measure, method, own): the panels row by row; own: ours on its own scale, the
+    # extra row's empty cells None
+    jobs = []
+    for shape in SHAPES:
+        jobs += [(shape, measure, method, False) for measure in MEASURES for method in ORDER]
+        own = [(shape, measure, "ours", True) for measure in OWN_SCALE]
+        jobs += own + [None] * (len(ORDER) - len(own))
     limits = {(shape, measure): colour_limits([results[shape, m][1][measure] for m in ORDER], measure)
               for shape in SHAPES for measure in MEASURES}
-    for shape, measure, method in tqdm(jobs, desc="fig5 panels"):
+    limits.update({(shape, measure, "own"): colour_limits([results[shape, "ours"][1][measure]], measure)
+                   for shape in SHAPES for measure in OWN_SCALE})
+    for job in tqdm(jobs, desc="fig5 panels"):
+        if job is None:
+            panels.append(None)
+            continue
+        shape, measure, method, own = job
         s, values, curves = results[shape, method]
         cmap, label = MEASURES[measure]
-        path = out / f"fig5_{shape}_{measure}_{method}.png"
-        viz.render(path, s.vertices, s.faces, values=values[measure], cmap=cmap,
-                   clim=limits[shape, measure], colorbar=label is not None, colorbar_label=label,
+        clim = limits[(shape, measure, "own") if own else (shape, measure)]
+        path = out / f"fig5_{shape}_{measure}_{method}{'_own' if own else ''}.png"
+        title = f"{shape}, {method}: {measure.replace('_', ' ')}" + (" (own scale)" if own else "")
+        viz.render(path, s.vertices, s.faces, values=values[measure], cmap=cmap, clim=clim,
+                   colorbar=label is not None, colorbar_label=label,
                    curves=None if measure == "isophotes" else curves, view=VIEWS[shape],
-                   size=(4.6, 3.4), dpi=100)
+                   size=(4.6, 3.4), dpi=100, title=title)
         panels.append(path)
-        titles.append(f"{shape}, {method}: {measure.replace('_', ' ')}")
         v = values[measure]
         v = v[np.isfinite(v)]
-        summary.append(dict(shape=shape, method=method, measure=measure, min=v.min(), max=v.max(),
-                            mean=v.mean(), std=v.std()))
-    combined = viz.panel_grid(out / "fig5.png", panels, titles, ncols=len(ORDER), dpi=100)
+        summary.append(dict(shape=shape, method=method, measure=measure,
+                            scale="own" if own else "row", min=v.min(), max=v.max(), mean=v.mean(),
+                            std=v.std(), clim_lo=float(clim[0]), clim_hi=float(clim[1])))
+    # the panels carry their titles
+    combined = viz.panel_grid(out / "fig5.png", panels, ncols=len(ORDER), dpi=100)
     write_csv(out / "fig5.csv", summary)
-    return [*panels, combined]
+    return [*(p for p in panels if p is not None), combined]
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--quick", action="store_true", help="coarser spacing (under two minutes)")
-    ap.add_argument("--out", type=Path, default=Path("paper_figs"))
-    a = ap.parse_args()
+    a = arguments(__doc__)
     files = run(a.quick, a.out)
     print(f"wrote {len(files)} PNGs and {a.out / 'fig5.csv'}; combined: {files[-1]}")
