@@ -22,6 +22,19 @@ def tangent_basis(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return e1, np.cross(n, e1)
 
 
+def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """``N (n,3)``: unit vertex normals of the mesh ``V (n,3), F (m,3)``, the area-weighted mean
+    of the normals of the faces around each vertex (libigl's default); zero for a vertex in no
+    face."""
+    V, F = np.asarray(V, float), np.asarray(F, np.int64)
+    face = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])  # twice the area, normal
+    N = np.zeros_like(V)
+    for corner in range(3):
+        np.add.at(N, F[:, corner], face)
+    length = np.linalg.norm(N, axis=1, keepdims=True)
+    return np.divide(N, length, out=np.zeros_like(N), where=length > 0)
+
+
 # -- JAX: 3-vectors along the last axis, component by component (slices, not reductions over
 # -- a length-3 axis: see autodiff.py)
 

@@ -7,7 +7,8 @@ surfaced with the default options, and the symmetric Hausdorff distance between 
 meshes ``M_i, M_{i+1}`` is measured (``metrics.hausdorff``, vertex-to-triangle both ways). The
 networks: Table 1's sphere (0.1 down to 0.00625, about 340k vertices), the 4x4 torus
 (0.8 down to 0.05), the ellipsoid with semi-axes 1.5, 1, 0.75 (its three principal ellipses,
-0.1 down to 0.00625) and, when ``../shared`` holds it, the lilium (0.1 down to 0.00625).
+0.1 down to 0.00625) and, when ``../shared`` holds it, the lilium (0.1 down to 0.00625), also
+with ``refine=5`` (``refine.py``). ``--only NAME...`` runs some of them.
 ``--quick`` starts at twice the spacing and skips the lilium.
 
 Measured: order about 2 on the sphere and the ellipsoid, 1.4 on the torus; the lilium's
@@ -35,23 +36,25 @@ from _experiment import arguments, print_rows, write_csv
 
 LILIUM = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "lilium" / "lilium.net"
 
-#: name -> (network builder, first (coarsest) spacing, distance to the analytic surface or None)
+#: name -> (network builder, first (coarsest) spacing, distance to the analytic surface or None,
+#: options of surface())
 NETWORKS = {
-    "sphere": (examples.sphere, 0.1, metrics.sphere_distance),
-    "torus": (examples.torus, 0.8, metrics.torus_distance),
-    "ellipsoid": (examples.ellipsoid, 0.1, None),
-    "lilium": (lambda: curvejax.read_net(LILIUM), 0.1, None),
+    "sphere": (examples.sphere, 0.1, metrics.sphere_distance, {}),
+    "torus": (examples.torus, 0.8, metrics.torus_distance, {}),
+    "ellipsoid": (examples.ellipsoid, 0.1, None, {}),
+    "lilium": (lambda: curvejax.read_net(LILIUM), 0.1, None, {}),
+    "lilium, refine 5": (lambda: curvejax.read_net(LILIUM), 0.1, None, dict(refine=5)),
 }
 
 
-def convergence(net: curvejax.CurveNetwork, spacings, distance=None, name="") -> list[dict]:
+def convergence(net: curvejax.CurveNetwork, spacings, distance=None, name="", **options) -> list[dict]:
     """One row per spacing: the mesh size, the Hausdorff distance from ``M_i`` to ``M_{i+1}``
     (NaN on the last), the observed order against the previous level, the max and RMS distance
     of ``M_i``'s vertices to the analytic surface (``distance(V) -> (n,)``, if given)."""
     rows, prev = [], None
     for h in tqdm(spacings, desc=f"fig6 {name}"):
         t = time.perf_counter()
-        s = curvejax.surface(net, spacing=h)
+        s = curvejax.surface(net, spacing=h, **options)
         seconds = time.perf_counter() - t
         row = dict(network=name, spacing=float(h), n_vertices=len(s.vertices), hausdorff_to_next=np.nan,
                    order=np.nan, truth_max=np.nan, truth_rms=np.nan, seconds=seconds)
@@ -96,14 +99,16 @@ def plot(results: dict, out: Path):
 
 
 def main():
-    args = arguments(__doc__)
+    args = arguments(__doc__, lambda ap: ap.add_argument(
+        "--only", nargs="+", choices=list(NETWORKS), help="these networks only (default: all)"))
     levels, scale = (3, 2.0) if args.quick else (5, 1.0)
     results = {}
-    for name, (make, h0, distance) in NETWORKS.items():
-        if name == "lilium" and (args.quick or not LILIUM.is_file()):
+    for name, (make, h0, distance, options) in NETWORKS.items():
+        if (args.only and name not in args.only) or (
+                name.startswith("lilium") and (args.quick or not LILIUM.is_file())):
             continue
         spacings = scale * h0 / 2.0 ** np.arange(levels)
-        results[name] = convergence(make(), spacings, distance, name)
+        results[name] = convergence(make(), spacings, distance, name, **options)
     rows = [r for rs in results.values() for r in rs]
     write_csv(args.out / "fig6.csv", rows)
     plot(results, args.out)

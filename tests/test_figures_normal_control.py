@@ -108,8 +108,8 @@ def test_fig6_finest_meshes_have_four_times_the_vertices():
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["sphere", "torus", "ellipsoid"])
 def test_fig6_hausdorff_decreases_over_three_halvings(name):
-    make, h0, distance = experiment("fig6").NETWORKS[name]
-    rows = experiment("fig6").convergence(make(), h0 / 2.0 ** np.arange(4), distance, name)
+    make, h0, distance, options = experiment("fig6").NETWORKS[name]
+    rows = experiment("fig6").convergence(make(), h0 / 2.0 ** np.arange(4), distance, name, **options)
     d = np.array([r["hausdorff_to_next"] for r in rows[:-1]])
     assert (np.diff(d) < 0).all()  # measured: torus 0.091, 0.034, 0.011; ellipsoid 0.0044, 0.0022, 0.00043
 

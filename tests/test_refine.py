@@ -1,0 +1,122 @@
+"""Refinement beyond V* (``refine.py``): the normal part of an update, the stopping rule, and the
+rounds against the truth (a sphere, the lilium's reference)."""
+
+import numpy as np
+import pytest
+
+import curvejax
+from curvejax import examples, metrics
+from curvejax.errors import OptionError
+from curvejax.geometry import vertex_normals
+from curvejax.refine import STOP_MOVE, largest_move, normal_update, rounds_taken, taken
+
+
+def grid(k=6):
+    x, y = np.meshgrid(np.linspace(0, 1, k), np.linspace(0, 1, k))
+    V = np.c_[x.ravel(), y.ravel(), np.zeros(k * k)]
+    F = []
+    for i in range(k - 1):
+        for j in range(k - 1):
+            a = i * k + j
+            F += [[a, a + 1, a + k + 1], [a, a + k + 1, a + k]]
+    return V, np.array(F)
+
+
+def test_vertex_normals_of_a_plane_and_a_tetrahedron():
+    V, F = grid()
+    np.testing.assert_allclose(vertex_normals(V, F), np.tile([0, 0, 1.0], (len(V), 1)), atol=1e-15)
+    T = np.array([[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1.0]])
+    TF = np.array([[0, 1, 2], [0, 3, 1], [0, 2, 3], [1, 3, 2]])
+    # a regular tetrahedron centred at 0: every vertex normal points away from the centre
+    np.testing.assert_allclose(vertex_normals(T, TF), T / np.sqrt(3), atol=1e-15)
+
+
+def test_normal_update_keeps_only_the_part_along_the_normals():
+    V, F = grid()
+    rng = np.random.default_rng(0)
+    tangential = np.c_[rng.standard_normal((len(V), 2)), np.zeros(len(V))]
+    across = rng.standard_normal(len(V))
+    X = V + 0.1 * tangential + across[:, None] * [0, 0, 1.0]
+    np.testing.assert_allclose(normal_update(V, X, F), V + across[:, None] * [0, 0, 1.0], atol=1e-15)
+
+
+def test_largest_move_is_in_mean_edge_lengths():
+    V, F = grid()  # edges 0.2 and diagonals 0.2 sqrt(2)
+    mean_edge = (2 * 0.2 + 0.2 * np.sqrt(2)) / 3
+    X = V.copy()
+    X[7] += [0, 0, 0.3]
+    assert largest_move(V, X, F) == pytest.approx(0.3 / mean_edge, rel=1e-14)
+
+
+def test_a_round_is_taken_when_it_moves_the_surface_and_contracts():
+    assert not taken([0.49]) and taken([0.5]) and taken([3.0])
+    assert taken([3.0, 1.2]) and not taken([3.0, 0.3]) and not taken([1.0, 1.4])
+    assert rounds_taken([]) == 0 and rounds_taken([0.2]) == 0 and rounds_taken([2.8, 1.2, 0.35]) == 2
+    assert rounds_taken([1.1, 0.8, 1.4]) == 2 and rounds_taken([2.0, 1.5]) == 2
+
+
+def test_sphere_takes_no_round_and_keeps_the_paper_surface():
+    """Where V* is close to the shape (an analytic network), the first round moves no vertex by
+    half a spacing: it is not taken, and the surface is the paper's, to the bit."""
+    net = examples.sphere(spacing=0.1)
+    one = curvejax.surface(net, spacing=0.1)
+    refined = curvejax.surface(net, spacing=0.1, refine=5)
+    assert len(refined.refinement) == 1 and refined.refinement[0] < STOP_MOVE
+    np.testing.assert_array_equal(refined.vertices, one.vertices)
+    d = np.abs(metrics.sphere_distance(refined.vertices))
+    assert d.max() < 0.01  # the paper's accuracy on this coarse sphere, unchanged
+    assert refined.stats()["refinement_moves"] == [round(refined.refinement[0], 6)]
+
+
+def test_lilium_refined_is_closer_to_its_reference(shared):
+    """The lilium's V* is far from the petal: rounds are taken, and the mean distance to the
+    reference (rigidly aligned) falls from 0.73% of its diagonal to under 0.3%, the largest
+    from 6.6% to under 3%."""
+    net, truth = examples.real_shape("lilium", shared / "data")
+    one = curvejax.surface(net)
+    refined = curvejax.surface(net, refine=5)
+    assert rounds_taken(refined.refinement) >= 1
+    d0 = metrics.percent_distance(one.vertices, truth.vertices, truth.faces)
+    d1 = metrics.percent_distance(refined.vertices, truth.vertices, truth.faces)
+    assert d0.mean() > 0.7 and d0.max() > 6
+    assert d1.mean() < 0.3 and d1.max() < 3
+    # the curves stay where they are (hard constraints)
+    c = refined.constrained
+    np.testing.assert_array_equal(refined.vertices[c], one.vertices[c])
+
+
+def test_refine_options_are_checked():
+    net = examples.sphere(spacing=0.3)
+    with pytest.raises(OptionError, match="refine must be a number of rounds"):
+        curvejax.surface(net, spacing=0.3, refine=-1)
+    with pytest.raises(OptionError, match="refinement applies to method 'ours' with laplacian 'initial'"):
+        curvejax.surface(net, spacing=0.3, refine=1, laplacian="planar")
+    with pytest.raises(OptionError, match="the differentiable refinement takes hard constraints"):
+        curvejax.normals_to_vertices(net, spacing=0.3, refine=1, soft_weight=10.0)
+
+
+def test_refined_map_matches_the_surface_and_central_differences(lilium):
+    """``normals_to_vertices(refine=5)``: the rounds taken for the network's own normals, as a
+    JAX map whose value is ``surface(refine=5)``'s and whose gradient, through the metric's
+    dependence on the surface, matches central differences (and differs from the one-shot
+    map's, which ignores that dependence)."""
+    import jax
+    import jax.numpy as jnp
+
+    h = 0.05
+    s = curvejax.surface(lilium, spacing=h, refine=5)
+    fn, n0 = curvejax.normals_to_vertices(lilium, spacing=h, refine=5)
+    assert fn.model.rounds is not None and fn.model.rounds.rounds == rounds_taken(s.refinement) >= 1
+    np.testing.assert_allclose(np.asarray(fn(n0)), s.vertices, rtol=0, atol=1e-11)
+    rng = np.random.default_rng(0)
+    w = jnp.asarray(rng.standard_normal(s.vertices.shape))
+    d = jnp.asarray(rng.standard_normal(n0.shape))
+    loss = lambda n: jnp.sum(w * fn(n))  # noqa: E731
+    g = jax.jit(jax.grad(loss))(n0)
+    eps = 1e-5
+    fd = (loss(n0 + eps * d) - loss(n0 - eps * d)) / (2 * eps)
+    assert abs(float(jnp.sum(g * d)) - float(fd)) <= 1e-6 * abs(float(fd))
+    one_shot, _ = curvejax.normals_to_vertices(lilium, spacing=h)
+    g0 = jax.grad(lambda n: jnp.sum(w * one_shot(n)))(n0)
+    assert float(jnp.linalg.norm(g - g0)) > 0.1 * float(jnp.linalg.norm(g))
+    np.testing.assert_allclose(fn.surface(n0).vertices, s.vertices, rtol=0, atol=1e-11)
