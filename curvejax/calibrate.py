@@ -45,7 +45,8 @@ from .geometry import cross, dot, scale, tangent_basis
 from .metrics import point_mesh_distance
 from .network import CurveNetwork
 from .pipeline import Model, NormalsToVertices, Surface, vertices_from_normals
-from .sensitivity import normals_map, rotate
+from .jacobians import normals_map, rotate
+from .solvers import raised_as_solve_error
 
 #: Optimisers by name: optimistix's minimisers (``rtol``, ``atol`` on the step and the loss).
 METHODS = {"lbfgs": optx.LBFGS, "bfgs": optx.BFGS}
@@ -211,10 +212,50 @@ class Fit:
         return fit_loss(V, self.model.F, self.targets, self.candidates)
 
 
-@partial(jax.jit, static_argnames=("steps", "method"))
-def _minimise(fit: Fit, scale, steps: int, method: str):
+#: Where the compiled loop's per-step reports go (:func:`_reporting`): a stack of
+#: ``callback(step, loss)``. The loop calls one fixed function, so a new callback needs no
+#: recompilation.
+_LISTENERS: list = []
+
+
+def _report_step(step, loss, done):
+    if _LISTENERS and not bool(done):
+        _LISTENERS[-1](int(step), float(loss))
+
+
+class _reporting:
+    """``with _reporting(callback, verbose, steps):`` the compiled loop's reports go to
+    ``callback(step, loss)`` and, if ``verbose``, to a tqdm bar of ``steps`` steps."""
+
+    def __init__(self, callback, verbose: bool, steps: int):
+        self.callback, self.verbose, self.steps, self.bar = callback, verbose, steps, None
+
+    def __call__(self, step, loss):
+        if self.bar is not None:
+            self.bar.update(step - self.bar.n)
+            self.bar.set_postfix(loss=f"{loss:.4g}", refresh=False)
+        if self.callback is not None:
+            self.callback(step, loss)
+
+    def __enter__(self):
+        if self.verbose:
+            from tqdm.auto import tqdm
+
+            self.bar = tqdm(total=self.steps, desc="calibrate_normals", unit="step")
+        _LISTENERS.append(self)
+        return self
+
+    def __exit__(self, *exc):
+        _LISTENERS.remove(self)
+        if self.bar is not None:
+            self.bar.close()
+
+
+@partial(jax.jit, static_argnames=("steps", "method", "report"))
+def _minimise(fit: Fit, scale, steps: int, method: str, report: bool = False):
     """``(θ (steps,P,2), E (steps,), taken)``: ``steps`` optimiser steps on ``fit.loss / scale``
-    from ``θ = 0``; after the solver stops, the remaining steps repeat its result."""
+    from ``θ = 0``; after the solver stops, the remaining steps repeat its result. ``report``:
+    each step taken calls the host with its number and loss (:func:`_report_step`)."""
 
     def objective(theta, _):
         return fit.loss(theta) / scale, None
@@ -237,17 +278,21 @@ def _minimise(fit: Fit, scale, steps: int, method: str):
         state = eqx.combine(static, dynamic)
         stop, result = solver.terminate(objective, y, None, {}, state, tags)
         stopped = done | stop | (result != optx.RESULTS.successful)
+        taken = taken + jnp.where(done, 0, 1)
+        if report:
+            jax.debug.callback(_report_step, taken, state.f_info.f * scale, done, ordered=True)
         # f_info.f: the loss of the accepted iterate y (quasi-Newton solvers' state)
-        return (y, dynamic, stopped, taken + jnp.where(done, 0, 1)), (y, state.f_info.f)
+        return (y, dynamic, stopped, taken), (y, state.f_info.f)
 
     carry = (y0, dynamic, jnp.array(False), jnp.array(0))
     (_, _, _, taken), (thetas, losses) = jax.lax.scan(body, carry, length=steps)
     return thetas, losses * scale, taken
 
 
+@raised_as_solve_error()
 def calibrate_normals(net: CurveNetwork, target_points, spacing: float | None = None,
                       steps: int = 100, method: str = "lbfgs", *, fn: NormalsToVertices | None = None,
-                      **options) -> CalibrationResult:
+                      verbose: bool = False, callback=None, **options) -> CalibrationResult:
     """Input normals whose surface best fits ``target_points (T,3)``, starting from ``net``'s.
 
     Minimises the mean squared point-to-triangle distance from the targets to the surface over
@@ -255,6 +300,10 @@ def calibrate_normals(net: CurveNetwork, target_points, spacing: float | None = 
     ``"bfgs"``); it stops earlier once a step changes nothing. ``spacing`` and ``options`` as
     for :func:`curvejax.surface`; ``fn`` (from :func:`curvejax.normals_to_vertices` on a
     network with the same points and curves) reuses its factorisations.
+
+    Progress: ``verbose=True`` shows a tqdm bar with the loss; ``callback(step, loss)`` is
+    called after every step taken (``step`` from 1, ``loss`` the ``E`` of ``history[step - 1]``).
+    Either makes the compiled loop call the host once a step.
     """
     if method not in METHODS:
         raise OptionError(f"unknown method {method!r}; choose one of {', '.join(map(repr, METHODS))}")
@@ -269,7 +318,10 @@ def calibrate_normals(net: CurveNetwork, target_points, spacing: float | None = 
     # optimiser's first (unit) step mean the same at every scale.
     scale = fn.discretization.resampling.spacing ** 2
     t = time.perf_counter()
-    thetas, losses, taken = jax.block_until_ready(_minimise(fit, scale, int(steps), method))
+    report = bool(verbose) or callback is not None
+    with _reporting(callback, bool(verbose), int(steps)):
+        thetas, losses, taken = jax.block_until_ready(
+            _minimise(fit, scale, int(steps), method, report=report))
     seconds = time.perf_counter() - t
     taken = int(taken)
     trajectory = np.asarray(jax.vmap(fit.normals)(thetas[:taken]))

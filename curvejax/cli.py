@@ -7,6 +7,9 @@
 
 ``--example sphere|torus`` replaces ``IN.net`` with a built-in network. A bad input prints one
 line ``error: ...`` on stderr and exits with status 2, leaving no output file behind.
+
+Only the argument parser is imported at start: JAX and the pipeline are imported by the
+command that needs them, so that ``--help`` and ``--version`` answer at once.
 """
 
 from __future__ import annotations
@@ -22,22 +25,105 @@ from .errors import CurvejaxError, FormatError, OptionError
 
 EXAMPLES = ("sphere", "torus")
 
+#: What ``curvejax --help`` says (plain text: argparse prints it as written).
+DESCRIPTION = """\
+Surface a network of 3D curves carrying normals into a triangle mesh (Stanko et al.,
+"Surfacing Curve Networks with Normal Control", C&G 2016).
+
+  curvejax surface IN.net -o OUT.obj [options]   the surface (curvejax surface --help)
+  curvejax tessellate IN.net -o OUT.obj          the planar patches, each flat on its plane
+  curvejax reproduce NAME|all [--quick]          a table or figure of the paper
+  curvejax bench [--quick]                       timings against libigl
+
+--example sphere|torus replaces IN.net with a built-in network. Bad input prints one line
+"error: ..." and exits with status 2, writing no output."""
+
+# The choices and defaults of the surface options, written out here so that the parser needs no
+# JAX import; tests/test_cli_help.py checks them against the library's (pipeline.METHODS,
+# pipeline.DEFAULTS, ...).
+METHOD_HELP = {
+    "ours": "energy (2) with formula (1)'s curvature from the propagated normals (the paper's method)",
+    "biharmonic": "the propagated V* itself (Section 4.2 baseline)",
+    "triharmonic": "triharmonic interpolation of the curves (baseline)",
+    "method4": "equation (4), k = 2, as a KKT system, solved with SciPy (baseline; not differentiable)",
+    "poisson": "screened Poisson of the input samples (pymeshlab, optional extra; a peer, its own mesh)",
+}
+SOLVER_HELP = {
+    "auto": "direct on the CPU, cg on an accelerator",
+    "direct": "sparse Cholesky/LDL^T (PARDISO or cholespy), factorised once",
+    "cg": "conjugate gradients with a multilevel preconditioner (for accelerators)",
+}
+LAPLACIAN_HELP = {
+    "initial": "cotangent weights of ours from the propagated surface V*",
+    "planar": "from the per-patch planar triangulations, as in the paper",
+}
+CURVATURE_HELP = {
+    "signed": "h = hvec . N*, keeps the sign in concave and saddle regions",
+    "norm": "h = |hvec|, the paper's choice",
+}
+ENERGY_HELP = {
+    "area": "energy (2) weighted by the vertex areas (one factorisation fewer)",
+    "uniform": "energy (2) as printed (matrix L M^-2 L)",
+}
+NORMALS_HELP = {
+    "auto": "the input's own normals, or inferred as by infer when it has none (OBJ polylines "
+            "without vn lines)",
+    "given": "the input's own normals (an error if it has none)",
+    "infer": "inferred from the curves (node planes, rotation-minimising frames), then optimised "
+             "for a fair surface (curvejax.infer_normals); the input's own are ignored",
+    "initial": "inferred from the curves alone, with no optimisation",
+}
+NORMALS_DEFAULT = "auto"
+SURFACE_DEFAULTS = dict(method="ours", solver="auto", laplacian="initial", curvature="signed",
+                        energy="area", refine=0)
+
+
+def _choice_help(what: str, choices: dict, default: str) -> str:
+    return (f"{what}: " + "; ".join(f"{k}: {v}" for k, v in choices.items())
+            + f" (default: {default})")
+
 
 def _load(args):
     from . import examples
-    from .io import read_net
+    from .io import read_network
 
+    normals = args.normals
+    if args.join and (args.example or Path(args.input).suffix.lower() != ".obj"):
+        raise OptionError("--join applies to OBJ polyline input only")
     if args.example:
-        return getattr(examples, args.example)()
-    return read_net(args.input)
+        net = getattr(examples, args.example)()
+    elif Path(args.input).suffix.lower() == ".obj":
+        from .polylines import read_polylines
+
+        net = read_polylines(args.input, tolerance=args.join)
+        if normals == "given" or (normals == "auto" and net.normals is not None):
+            return net.network()
+        normals = "infer" if normals == "auto" else normals
+    else:
+        net = read_network(args.input)
+    if normals in ("given", "auto"):
+        return net
+    from .normal_inference import INFER_STEPS, infer_normals
+
+    result = infer_normals(net, steps=0 if normals == "initial" else INFER_STEPS, spacing=args.spacing)
+    print(result.describe())
+    return result.network
 
 
 def _add_input(p: argparse.ArgumentParser):
-    p.add_argument("input", nargs="?", help="the curve network (.net)")
+    p.add_argument("input", nargs="?", help="the curve network (.net), sensor data (.rawnet: "
+                   "arc lengths, tangents, normals; the tangents are integrated), or OBJ polylines "
+                   "(.obj with v and l lines, normals optional as one vn per v)")
     p.add_argument("--example", choices=EXAMPLES, help="a built-in network instead of a file")
     p.add_argument("-o", "--output", required=True, help="output mesh (.obj, .ply or .off)")
     p.add_argument("--spacing", type=float, default=None,
                    help="resampling distance (default: the median input sample spacing)")
+    p.add_argument("--normals", choices=tuple(NORMALS_HELP), default=NORMALS_DEFAULT,
+                   help=_choice_help("the input normals", NORMALS_HELP, NORMALS_DEFAULT))
+    p.add_argument("--join", type=float, default=0.0, metavar="TOL",
+                   help="OBJ polylines: merge vertices closer than TOL and join segments that pass "
+                        "within TOL of each other into nodes (default 0: nodes only where "
+                        "polylines share a vertex index)")
 
 
 def _check_input(args):
@@ -57,19 +143,30 @@ def _check_outputs(*paths):
             raise OptionError(f"{path}: the folder {folder} does not exist; create it first")
 
 
+def _input_name(args) -> str:
+    return Path(args.input).name if args.input else f"example {args.example}"
+
+
 def _tessellate(args):
     from .io import MESH_FORMATS, write_mesh
     from .pipeline import discretize
 
     _check_input(args)
-    _check_outputs((args.output, MESH_FORMATS))
-    disc = discretize(_load(args), args.spacing)
+    _check_outputs((args.output, MESH_FORMATS), (args.render, (".png",)))
+    net = _load(args)
+    disc = discretize(net, args.spacing)
     V, F = disc.tessellation.flat_patches()
-    _write_all([(args.output, lambda path: write_mesh(path, V, F))])
+    outputs = [(args.output, lambda path: write_mesh(path, V, F))]
+    if args.render:
+        from .viz import render
+
+        outputs.append((args.render, lambda path: render(
+            path, V, F, title=f"{_input_name(args)}: planar patches, spacing "
+                              f"{disc.resampling.spacing:.4g}\n{len(V)} vertices, {len(F)} faces")))
+    _write_all(outputs)
     t = disc.tessellation
     print(f"{args.output}: {len(disc.cycles.loops)} patches, {t.n_constrained} curve vertices, "
-          f"{len(t.V0) - t.n_constrained} free, {len(t.F)} faces"
-          + (f"; patches {list(t.fallback)} folded and were embedded on a circle" if t.fallback else ""))
+          f"{len(t.V0) - t.n_constrained} free, {len(t.F)} faces")
 
 
 def _surface(args):
@@ -81,7 +178,7 @@ def _surface(args):
     net = _load(args)
     s = surface(net, spacing=args.spacing, method=args.method, solver=args.solver,
                 soft_weight=args.soft_weight, laplacian=args.laplacian, curvature=args.curvature,
-                energy=args.energy)
+                energy=args.energy, refine=args.refine)
     outputs = [(args.output, lambda path: write_mesh(path, s.vertices, s.faces))]
     if args.stats:
         stats = {"input": args.input or f"example:{args.example}", "output": args.output, **s.stats()}
@@ -91,7 +188,9 @@ def _surface(args):
 
         outputs.append((args.render, lambda path: render(
             path, s.vertices, s.faces, curves=[net.points[c.indices] for c in net.curves],
-            title=args.method)))
+            title=f"{_input_name(args)}: {args.method}, spacing {s.spacing:.4g}\n"
+                  f"{len(s.vertices)} vertices ({len(s.constrained)} on the curves), "
+                  f"{len(s.faces)} faces")))
     _write_all(outputs)
     print(f"{args.output}: {len(s.vertices)} vertices ({len(s.constrained)} on the curves), "
           f"{len(s.faces)} faces, {sum(s.timings.values()):.2f} s")
@@ -176,26 +275,40 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .curvature import CURVATURES
-    from .pipeline import DEFAULTS, LAPLACIANS, METHODS
-    from .solve import ENERGIES
+    from . import __version__
 
-    parser = _Parser(prog="curvejax", description=__doc__.split("\n\n")[0])
+    parser = _Parser(prog="curvejax", description=DESCRIPTION,
+                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"curvejax {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("tessellate", help="the tessellated patches, each flat on its plane")
     _add_input(p)
+    p.add_argument("--render", help="write a picture of the patches to this .png file")
     p.set_defaults(run=_tessellate)
 
     p = sub.add_parser("surface", help="surface a curve network")
     _add_input(p)
-    p.add_argument("--method", choices=METHODS, default=DEFAULTS["method"])
-    p.add_argument("--solver", choices=("auto", "direct", "cg"), default=DEFAULTS["solver"])
+    d = SURFACE_DEFAULTS
+    p.add_argument("--method", choices=tuple(METHOD_HELP), default=d["method"],
+                   help=_choice_help("what to solve", METHOD_HELP, d["method"]))
+    p.add_argument("--solver", choices=tuple(SOLVER_HELP), default=d["solver"],
+                   help=_choice_help("linear solver", SOLVER_HELP, d["solver"]))
     p.add_argument("--soft-weight", type=float, default=None,
                    help="soft curve constraints with this weight (Section 4.5); default hard")
-    p.add_argument("--laplacian", choices=LAPLACIANS, default=DEFAULTS["laplacian"])
-    p.add_argument("--curvature", choices=CURVATURES, default=DEFAULTS["curvature"])
-    p.add_argument("--energy", choices=ENERGIES, default=DEFAULTS["energy"])
+    p.add_argument("--laplacian", choices=tuple(LAPLACIAN_HELP), default=d["laplacian"],
+                   help=_choice_help("weights of energy (2) and of N*'s propagation", LAPLACIAN_HELP,
+                                     d["laplacian"]))
+    p.add_argument("--curvature", choices=tuple(CURVATURE_HELP), default=d["curvature"],
+                   help=_choice_help("mean curvature h of formula (1)", CURVATURE_HELP,
+                                     d["curvature"]))
+    p.add_argument("--energy", choices=tuple(ENERGY_HELP), default=d["energy"],
+                   help=_choice_help("weighting of energy (2)", ENERGY_HELP, d["energy"]))
+    p.add_argument("--refine", type=int, default=d["refine"], metavar="ROUNDS",
+                   help="at most this many refinement rounds after the paper's solve, each taking "
+                        "the metric, N* and formula (1) from the current surface; they stop once "
+                        "a round changes the surface by less than half a spacing (default "
+                        f"{d['refine']}: the paper's surface; 5 helps on networks cut from real shapes)")
     p.add_argument("--stats", help="write sizes, timings and options to this .json file")
     p.add_argument("--render", help="write a picture of the surface to this .png file")
     p.set_defaults(run=_surface)

@@ -35,6 +35,23 @@ _COUNT = re.compile(r"\+?[0-9]+")
 # -- reading ---------------------------------------------------------------------------------
 
 
+def read_network(path) -> CurveNetwork:
+    """Read a curve network by its suffix: ``.rawnet`` sensor data (tangents integrated,
+    :func:`curvejax.sensors.read_rawnet`), ``.obj`` polylines with ``vn`` normals
+    (:func:`curvejax.polylines.read_polylines`; without normals it says how to infer them),
+    anything else as ``.net`` (:func:`read_net`)."""
+    suffix = Path(path).suffix.lower()
+    if suffix == ".rawnet":
+        from .sensors import read_rawnet  # sensors.py builds on this module's readers
+
+        return read_rawnet(path)
+    if suffix == ".obj":
+        from .polylines import read_polylines  # polylines.py builds on this module's readers
+
+        return read_polylines(path).network()
+    return read_net(path)
+
+
 def read_net(path) -> CurveNetwork:
     """Read a ``.net`` curve network: points ``(P,3)``, normals ``(P,3)`` and its curves.
 
@@ -44,6 +61,7 @@ def read_net(path) -> CurveNetwork:
     """
     name = str(path)
     rows = _read_rows(path, "a .net curve network")
+    _refuse_mesh(rows, name)
     expected = "the number of {} must be one non-negative integer"
     (n_points,) = _counts(rows[0], 1, expected.format("points"), name)
     count_line = rows[0][0]
@@ -99,8 +117,39 @@ def read_net(path) -> CurveNetwork:
             f"on line {curves_line}; remove it or fix the curve count", name, ln)
 
     lines = SourceLines(np.array([ln for ln, _ in block], dtype=np.int64),
-                        np.array(curve_lines, dtype=np.int64))
+                        np.array(curve_lines, dtype=np.int64),
+                        rows[-1][0] if _ends_unterminated(path) else None)
+    # a cut between two indices can leave a valid-looking curve that stops short: errors then
+    # say so (CurveNetwork.locate), and so does a warning of pipeline.discretize
     return CurveNetwork(xyzn[:, :3], xyzn[:, 3:], tuple(curves), source=name, lines=lines)
+
+
+def _ends_unterminated(path) -> bool:
+    """Whether the file's last byte is not a line break (every writer ends its last line)."""
+    with open(path, "rb") as f:
+        f.seek(0, os.SEEK_END)
+        if f.tell() == 0:
+            return False
+        f.seek(-1, os.SEEK_END)
+        return f.read(1) not in (b"\n", b"\r")
+
+
+#: How the triangle meshes read_mesh knows start (an OBJ may start with any of its statements).
+_MESH_STARTS = {"OFF": "OFF", "ply": "PLY", **{k: "OBJ" for k in ("v", "vn", "vt", "f", "o", "g", "s",
+                                                                     "mtllib", "usemtl", "#")}}
+
+
+def _refuse_mesh(rows, name):
+    """A triangle mesh given where a curve network belongs: say so, and what to use instead."""
+    kind = _MESH_STARTS.get(rows[0][1][0])
+    if kind is None and Path(name).suffix.lower() in MESH_FORMATS:
+        kind = Path(name).suffix[1:].upper()
+    if kind is not None:
+        raise FormatError(
+            f"this is a triangle mesh ({kind}), not a curve network: give a .net (or .rawnet) file, "
+            "or OBJ polylines (l lines) through read_network. "
+            "To surface a mesh of your own with constrained vertices, call "
+            "curvejax.surface_mesh(V0, F, b, positions, normals)", name, rows[0][0])
 
 
 def read_mesh(path) -> tuple[np.ndarray, np.ndarray]:
@@ -308,13 +357,22 @@ def _net_lines(net, fmt):
         yield " " + " ".join(map(str, c.indices.tolist())) + "\n"
 
 
-def write_mesh(path, V, F) -> None:
+def write_mesh(path, V, F=None, *, vertex_data: dict | None = None) -> None:
     """Write the triangle mesh ``V (n,3)`` float, ``F (m,3)`` int 0-based, atomically, in the
     format of the extension: ``.obj``, ``.off`` or ``.ply`` (ASCII, float64 coordinates).
+    ``write_mesh(path, surface)`` writes a :class:`~curvejax.pipeline.Surface`'s mesh
+    (``surface.save(path)`` adds its per-vertex data).
 
-    Coordinates are written with 17 significant digits, so they read back bit-exactly.
+    ``vertex_data`` (``.ply`` only): name -> ``(n,)`` array, written as vertex properties after
+    ``x y z`` (integer arrays as ``int``, or ``uchar`` if ``uint8``; others ``double``).
+    Coordinates and data are written with 17 significant digits, so they read back bit-exactly.
     """
     ext = _mesh_format(path)
+    if F is None:
+        if not (hasattr(V, "vertices") and hasattr(V, "faces")):
+            raise OptionError("write_mesh(path, V, F) needs the faces F, or a Surface as "
+                              "write_mesh(path, surface)")
+        V, F = V.vertices, V.faces
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F)
     F = F.reshape(0, 3) if F.size == 0 else F
@@ -322,6 +380,17 @@ def write_mesh(path, V, F) -> None:
         raise ValueError(f"write_mesh needs V (n,3) and F (m,3), got {V.shape} and {F.shape}")
     if F.size and (not np.issubdtype(F.dtype, np.integer) or F.min() < 0 or F.max() >= len(V)):
         raise ValueError(f"F must hold integer vertex indices 0..{len(V) - 1}")
+    if vertex_data:
+        if ext != ".ply":
+            raise OptionError(f"{path}: per-vertex data can only be written to .ply; use a .ply "
+                              "path, or Surface.save, which writes a side file for .obj and .off")
+        columns = {k: np.asarray(v).reshape(-1) for k, v in vertex_data.items()}
+        for k, v in columns.items():
+            if len(v) != len(V) or not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", k) or k in ("x", "y", "z"):
+                raise OptionError(f"vertex_data {k!r}: need a name other than x, y, z and "
+                                  f"{len(V)} values (one per vertex), got {len(v)}")
+        _atomic_write(path, _ply_lines(V, F.astype(np.int64), columns))
+        return
     _atomic_write(path, _MESH_WRITERS[ext](V, F.astype(np.int64)))
 
 
@@ -334,13 +403,24 @@ def _off_lines(V, F):
                  _formatted("3 %d %d %d\n", F))
 
 
-def _ply_lines(V, F):
+def _ply_lines(V, F, columns: dict | None = None):
+    columns = columns or {}
+    types = {k: "uchar" if v.dtype == np.uint8 else
+             "int" if np.issubdtype(v.dtype, np.integer) or v.dtype == bool else "double"
+             for k, v in columns.items()}
     header = (
         "ply\nformat ascii 1.0\ncomment written by curvejax\n"
         f"element vertex {len(V)}\nproperty double x\nproperty double y\nproperty double z\n"
-        f"element face {len(F)}\nproperty list uchar int vertex_indices\nend_header\n"
+        + "".join(f"property {t} {k}\n" for k, t in types.items())
+        + f"element face {len(F)}\nproperty list uchar int vertex_indices\nend_header\n"
     )
-    return chain([header], _formatted("%.17g %.17g %.17g\n", V), _formatted("3 %d %d %d\n", F))
+    if columns:
+        fmt = " ".join(["%.17g"] * 3 + ["%.17g" if t == "double" else "%d" for t in types.values()]) + "\n"
+        rows = np.column_stack([V.astype(object)] + [v.astype(object) for v in columns.values()])
+        vertices = (fmt % tuple(r) for r in rows.tolist())
+    else:
+        vertices = _formatted("%.17g %.17g %.17g\n", V)
+    return chain([header], vertices, _formatted("3 %d %d %d\n", F))
 
 
 _MESH_WRITERS = {".obj": _obj_lines, ".off": _off_lines, ".ply": _ply_lines}

@@ -27,6 +27,7 @@ import numpy as np
 from .errors import OptionError
 from .network import CurveNetwork
 from .pipeline import NormalsToVertices, normals_to_vertices, vertices_from_normals
+from .solvers import raised_as_solve_error
 
 #: Below this squared angle Rodrigues' coefficients are their Taylor series (exact to 1e-18).
 _SMALL_ANGLE_SQ = 1e-8
@@ -65,6 +66,7 @@ def rotation_jacobian(model, normals: jax.Array, k: jax.Array) -> jax.Array:
     return jax.jacfwd(vertices)(jnp.zeros(3, normals.dtype))
 
 
+@raised_as_solve_error()
 def sensitivity(net: CurveNetwork, k: int | Sequence[int], spacing: float | None = None, *,
                 fn: NormalsToVertices | None = None, **options) -> np.ndarray:
     """The sensitivity of the surface of ``net`` to its input normal(s) ``k``.

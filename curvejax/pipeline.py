@@ -7,27 +7,34 @@ spacing; everything after it is continuous and lives in JAX.
 from __future__ import annotations
 
 import inspect
+import os
+import re
 import time
-from dataclasses import dataclass, field
+import warnings
+from dataclasses import dataclass, field, replace
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import scipy.sparse as sp
 
-from .baselines import BASELINES, HOST_BASELINES, baseline_matrices, method4
+from .baselines import BASELINES, HOST_BASELINES, PEERS, baseline_matrices, method4, poisson
 from .curvature import CURVATURES, curvature_targets_on, opposite_edges
 from .geometry import normalize
 from .cycles import Cycles, find_cycles
-from .errors import NetworkError, OptionError, SolveError
+from . import require_x64
+from .errors import NetworkError, OptionError, SolveError, SpacingError
+from .io import read_network
 from .network import CurveNetwork
 from .operators import LaplacianPattern, SparseMap, laplacian_and_areas, voronoi_areas
 from .propagate import biharmonic_matrix, propagate, propagate_normals, split
-from .resample import Resampling, resample
+from .resample import Resampling, resample, round_up
 from .solve import ENERGIES, EnergySystem, energy_matrices, energy_system, soft_weights, solve_positions
-from .solvers import (BACKENDS, SolvedProduct, default_backend, residual_check, solved_product, spd_system,
-                      unknown_factors)
-from .tessellate import Tessellation, tessellate
+from .solvers import (BACKENDS, SolvedProduct, default_backend, raised_as_solve_error, residual_check,
+                      solved_product, spd_system, unknown_factors)
+from .refine import Rounds, largest_move, normal_update, refined, rounds_taken, taken
+from .tessellate import Tessellation, least_spacing, patches_area, tessellate
 
 
 @dataclass(frozen=True)
@@ -62,12 +69,37 @@ def discretize(net: CurveNetwork, spacing: float | None = None) -> Discretizatio
         timings["tessellate"] = time.perf_counter() - t
     except NetworkError as e:
         raise net.locate(e) from None
+    except SpacingError as e:
+        # each size guard knows its own bound only: suggest a spacing that passes them all
+        ok = max(e.least, least_spacing(patches_area(*_coarse_cycles(net, e.least))))
+        raise SpacingError(_SUGGESTED.sub(f"use a spacing of {round_up(ok)} or more", e.message),
+                           ok) from None
+    # a patch whose projection folds is often a symptom of bad input (a file cut short, a curve
+    # missing): say so, whatever is made of the result; one warning, naming the cut if any
+    where = f"{net.source}: " if net.source else ""
+    cut = net.lines.cut_short() if net.lines is not None else ""
+    if tess.fallback:
+        warnings.warn(f"{where}patches {list(tess.fallback)} folded when projected on their planes "
+                      "and were embedded on a circle instead; the surface there may be poor"
+                      + (f" ({cut})" if cut else ""), stacklevel=2)
+    elif cut:
+        warnings.warn(where + cut, stacklevel=2)
     return Discretization(net, rs, cyc, tess, timings)
+
+
+_SUGGESTED = re.compile(r"use a spacing of \S+ or more")
+
+
+def _coarse_cycles(net: CurveNetwork, spacing: float) -> tuple[Resampling, Cycles]:
+    """The network's cycles at ``spacing`` or its median sample spacing, whichever is coarser
+    (cheap, and their area hardly depends on it)."""
+    rs = resample(net, max(spacing, net.median_spacing()))
+    return rs, find_cycles(rs)
 
 
 # -- the continuous part --------------------------------------------------------------------
 
-METHODS = ("ours",) + BASELINES
+METHODS = ("ours",) + BASELINES + PEERS
 LAPLACIANS = ("initial", "planar")
 
 
@@ -94,6 +126,7 @@ class Model:
     energy: EnergySystem
     curvature: str = field(metadata=dict(static=True))
     method: str = field(metadata=dict(static=True))
+    rounds: Rounds | None = None
 
 
 @jax.jit
@@ -119,8 +152,12 @@ def optimal_vertices(model: Model, H: jax.Array) -> jax.Array:
 
 @jax.jit
 def vertices_from_normals(model: Model, normals_in: jax.Array) -> jax.Array:
-    """The whole continuous pipeline: input normals ``(P,3)`` -> output vertices ``(n,3)``."""
-    return optimal_vertices(model, curvature_target(model, propagated_normals(model, normals_in)))
+    """The whole continuous pipeline: input normals ``(P,3)`` -> output vertices ``(n,3)``,
+    refined by ``model.rounds`` when it has them (``refine.refined``)."""
+    V = optimal_vertices(model, curvature_target(model, propagated_normals(model, normals_in)))
+    if model.rounds is not None:
+        V = refined(model.rounds, V, normalize(model.S @ normals_in))[0]
+    return V
 
 
 @dataclass(frozen=True)
@@ -150,16 +187,22 @@ class Problem:
         return cls(tess.F, tess.uv, len(tess.V0), rs.points, rs.S, rs.n_nodes, edges)
 
 
+@raised_as_solve_error()
 def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
                 soft_weight: float | None = None, laplacian: str = "initial",
-                curvature: str = "signed", energy: str = "area", many_solves: bool = False):
+                curvature: str = "signed", energy: str = "area", many_solves: bool = False,
+                initial: np.ndarray | None = None):
     """Operators, propagation of ``V*``, factorisations and the final system for ``problem``.
 
     ``many_solves``: whether the model will be evaluated many times (``normals_to_vertices``),
     which makes faster back-substitution worth a costlier factorisation (``solvers.direct``).
+    ``initial (n,3)``: the surface to take the metric, ``N*`` and formula (1) from instead of
+    the biharmonic ``V*`` (a refinement round, ``refine.py``; method ``"ours"`` with
+    ``laplacian="initial"``, which the caller checks).
     Returns ``(model, keep, timings)``: ``keep`` holds the host-side factors, which must stay
     alive while ``model`` is used.
     """
+    require_x64()
     _check_option("method", method, METHODS)
     _check_option("laplacian", laplacian, LAPLACIANS)
     _check_option("curvature", curvature, CURVATURES)
@@ -179,16 +222,19 @@ def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
 
     clock = _Clock(timings)
     pattern = LaplacianPattern.of(problem.F, n)
-    L1, M1 = laplacian_and_areas(problem.corners, problem.F, n, pattern)
-    Q1 = biharmonic_matrix(L1, M1)
-    Q1_ff, Q1_fc = split(Q1, c)
-    clock("operators")
-    sys1 = make(Q1_ff, unknown_factors(L1, 1.0 / M1, c) if cg else None)
-    clock("factorize")
-    interpolant1 = solved_product(sys1, -Q1_fc, keep)
-    V_star = propagate(interpolant1, X_c)
-    residual_check(interpolant1, X_c, V_star[c:], "position propagation")
-    clock("propagate")
+    if initial is None:
+        L1, M1 = laplacian_and_areas(problem.corners, problem.F, n, pattern)
+        Q1 = biharmonic_matrix(L1, M1)
+        Q1_ff, Q1_fc = split(Q1, c)
+        clock("operators")
+        sys1 = make(Q1_ff, unknown_factors(L1, 1.0 / M1, c) if cg else None)
+        clock("factorize")
+        interpolant1 = solved_product(sys1, -Q1_fc, keep)
+        V_star = propagate(interpolant1, X_c)
+        residual_check(interpolant1, X_c, V_star[c:], "position propagation")
+        clock("propagate")
+    else:  # a refinement round (refine.py): the current surface stands for V*
+        V_star = jnp.asarray(initial, dtype=jnp.float64)
 
     if laplacian == "initial":
         L2, M2 = laplacian_and_areas(np.asarray(V_star)[problem.F], problem.F, n, pattern)
@@ -259,6 +305,8 @@ class Surface:
     ``initial_vertices (n,3)`` ``V*``, ``mean_curvature (n,)`` the ``h`` of formula (1) that
     guided the solve, ``timings`` seconds per stage, ``options`` the options used,
     ``fallback`` the patches whose projection folded (embedded on a circle instead).
+    :meth:`save` writes the mesh with its per-vertex data; ``repr`` shows sizes and key
+    figures, not the arrays.
     """
 
     vertices: np.ndarray
@@ -271,6 +319,7 @@ class Surface:
     options: dict
     fallback: tuple = ()
     spacing: float = 0.0
+    refinement: tuple = ()
 
     @property
     def n_free(self) -> int:
@@ -283,32 +332,141 @@ class Surface:
             n_free=self.n_free, spacing=self.spacing, fallback_patches=list(self.fallback),
             timings={k: round(v, 6) for k, v in self.timings.items()},
             total_seconds=round(sum(self.timings.values()), 6), options=self.options,
+            refinement_moves=[round(m, 6) for m in self.refinement],
         )
 
+    def vertex_data(self) -> dict[str, np.ndarray]:
+        """The per-vertex data :meth:`save` writes, each ``(n,)``: ``constrained`` (1 on the
+        curves, else 0), ``nx, ny, nz`` the propagated normals ``N*``, ``mean_curvature`` the
+        ``h`` of formula (1)."""
+        flag = np.zeros(len(self.vertices), np.uint8)
+        flag[np.asarray(self.constrained, np.int64)] = 1
+        N = np.asarray(self.normals, float).reshape(len(self.vertices), 3)
+        return dict(constrained=flag, nx=N[:, 0], ny=N[:, 1], nz=N[:, 2],
+                    mean_curvature=np.asarray(self.mean_curvature, float).reshape(-1))
 
-def surface(net: CurveNetwork, spacing: float | None = None, method: str = "ours",
+    def save(self, path) -> list:
+        """Write the mesh with its per-vertex data (:meth:`vertex_data`) and return the paths
+        written. ``.ply``: one file, the data as ``double`` vertex properties after ``x y z``
+        (``constrained`` 0 or 1; one type for all, which libigl's reader requires). ``.obj`` or
+        ``.off``: the mesh, and the data in a side file beside it with the suffix ``.npz``
+        (``numpy.load``; arrays as in :meth:`vertex_data`). Atomic, as every writer here.
+        """
+        from .io import _mesh_format, write_mesh
+
+        path = Path(path)
+        data = self.vertex_data()
+        if _mesh_format(path) == ".ply":
+            # all double: libigl's PLY reader aborts the process on extra vertex properties of
+            # different types (uchar and double)
+            write_mesh(path, self.vertices, self.faces,
+                       vertex_data={k: v.astype(np.float64) for k, v in data.items()})
+            return [path]
+        side = path.with_suffix(".npz")
+        write_mesh(path, self.vertices, self.faces)
+        _save_npz(side, data)
+        return [path, side]
+
+    def __repr__(self) -> str:
+        n, c = len(self.vertices), len(self.constrained)
+        opts = ", ".join(f"{k} {v!r}" for k, v in self.options.items()
+                         if k != "method" and not (k == "soft_weight" and v is None))
+        h = np.asarray(self.mean_curvature, float)
+        h = h[np.isfinite(h)]
+        move = (np.linalg.norm(np.asarray(self.vertices) - np.asarray(self.initial_vertices), axis=1)
+                if n and np.shape(self.initial_vertices) == np.shape(self.vertices) else np.zeros(0))
+        figures = [f"spacing {self.spacing:.4g}"] if self.spacing else []
+        if h.size:
+            figures.append(f"mean curvature h {np.min(h):.4g} to {np.max(h):.4g} "
+                           f"(median {np.median(h):.4g})")
+        if move.size:
+            figures.append(f"|V - V*| max {move.max():.3g}")
+        figures.append(f"{sum(self.timings.values()):.2f} s")
+        if self.fallback:
+            figures.append(f"patches {list(self.fallback)} embedded on a circle")
+        arrays = " ".join(f"{k} {tuple(np.shape(getattr(self, k)))}" for k in
+                          ("vertices", "faces", "constrained", "normals", "initial_vertices",
+                           "mean_curvature"))
+        return (f"Surface({n} vertices ({c} on the curves, {n - c} free), {len(self.faces)} faces, "
+                f"method {self.options.get('method', '?')!r} ({opts})\n"
+                f"        {', '.join(figures)}\n        arrays: {arrays})")
+
+
+def _save_npz(path: Path, arrays: dict):
+    """``numpy.savez`` to ``path`` atomically (temporary file beside it, then renamed)."""
+    import os
+    import secrets
+
+    from .errors import FormatError
+
+    tmp = path.with_name(f".{path.name}.{secrets.token_hex(6)}.tmp.npz")
+    try:
+        np.savez(tmp, **arrays)
+        os.replace(tmp, path)
+    except OSError as e:
+        tmp.unlink(missing_ok=True)
+        raise FormatError(f"cannot write the file ({e.strerror}); check that its folder exists "
+                          "and is writable", str(path)) from e
+
+
+def as_network(net) -> CurveNetwork:
+    """``net`` itself, or the network read from ``net`` when it is a path (``io.read_network``)."""
+    if isinstance(net, CurveNetwork):
+        return net
+    if isinstance(net, (str, os.PathLike)):
+        return read_network(net)
+    raise OptionError(f"a curve network must be a CurveNetwork (curvejax.read_net, curvejax.examples) "
+                      f"or the path of a .net file; got {type(net).__name__}")
+
+
+def surface(net: CurveNetwork | str | os.PathLike, spacing: float | None = None, method: str = "ours",
             solver: str = "auto", soft_weight: float | None = None, laplacian: str = "initial",
-            curvature: str = "signed", energy: str = "area") -> Surface:
-    """Surface the curve network ``net`` (the paper's whole pipeline, Section 3.1).
+            curvature: str = "signed", energy: str = "area", refine: int = 0) -> Surface:
+    """Surface the curve network ``net`` (the paper's whole pipeline, Section 3.1), or the one
+    in the file ``net`` names.
 
     ``spacing``: resampling distance (default: the median input sample spacing). ``method``:
     ``"ours"`` (energy (2)), or a baseline of Section 4.2 on the same mesh and constraints
     (``baselines.py``): ``"biharmonic"`` (``V*`` itself), ``"triharmonic"``, ``"method4"``
-    (equation (4), k = 2). ``solver``: ``"direct"``, ``"cg"`` or ``"auto"``. ``soft_weight``:
+    (equation (4), k = 2); or the peer ``"poisson"``, screened Poisson of the input samples,
+    its own mesh (``baselines.poisson``; pymeshlab). ``solver``: ``"direct"``, ``"cg"`` or ``"auto"``. ``soft_weight``:
     None for hard constraints, else the dimensionless weight of Section 4.5's soft constraints
     (see ``solve.py``; ours only). ``laplacian``: cotangent weights of ours from the propagated
     positions ``V*`` (``"initial"``) or the per-patch planar triangulations (``"planar"``, the
     paper's; the baselines always take these, as ``V*`` does). ``curvature``: ``"signed"`` or
     ``"norm"`` (``curvature.py``; method4's ``b1`` too). ``energy``: ``"area"`` or ``"uniform"``
-    (``solve.py``; ours only).
+    (``solve.py``; ours only). ``refine``: at most this many refinement rounds after the paper's
+    solve (``refine.py``; 0: the paper's surface; ours with ``laplacian="initial"`` only);
+    ``Surface.refinement`` records how far each round tried moved the surface.
     """
+    net = as_network(net)
     options = dict(method=method, solver=solver, soft_weight=soft_weight, laplacian=laplacian,
-                   curvature=curvature, energy=energy)
+                   curvature=curvature, energy=energy, refine=refine)
+    if method in PEERS:
+        if spacing is not None:
+            raise OptionError(f"method {method!r} makes its own mesh from the input samples and takes "
+                              "no spacing; leave it out")
+        return _peer_surface(net, options)
     disc = discretize(net, spacing)
     tess = disc.tessellation
-    V, N_star, V_star, h, timings = _solve(Problem.of(disc), net.normals, options)
+    V, N_star, V_star, h, timings, moves = _solve(Problem.of(disc), net.normals, options)
     return Surface(V, tess.F, tess.constrained, N_star, V_star, h, {**disc.timings, **timings},
-                   options, tess.fallback, disc.resampling.spacing)
+                   options, tess.fallback, disc.resampling.spacing, moves)
+
+
+def _peer_surface(net: CurveNetwork, options: dict) -> Surface:
+    """A peer's surface of the network's input samples (``baselines.poisson``): its own mesh,
+    no constrained vertices; ``normals`` its vertex normals, ``mean_curvature`` NaN. The
+    options of ours and of the Laplacian baselines do not apply to it."""
+    other = {k: v for k, v in options.items() if k != "method" and v != DEFAULTS[k]}
+    if other:
+        raise OptionError(f"method {options['method']!r} takes none of the options "
+                          f"{', '.join(f'{k}={v!r}' for k, v in other.items())}; leave them at their defaults")
+    t = time.perf_counter()
+    m = poisson(net.points, net.normals)
+    timings = {"poisson": time.perf_counter() - t}
+    return Surface(m.vertices, m.faces, np.zeros(0, np.int64), m.normals, m.vertices,
+                   np.full(len(m.vertices), np.nan), timings, options)
 
 
 def surface_mesh(V0: np.ndarray, F: np.ndarray, b: np.ndarray, positions: np.ndarray,
@@ -348,18 +506,56 @@ def surface_mesh(V0: np.ndarray, F: np.ndarray, b: np.ndarray, positions: np.nda
     edges = np.unique(np.sort(edges[(edges < len(b)).all(1)], 1), axis=0)
     problem = Problem(Fp, V0[order][Fp], n, positions, sp.identity(len(b), format="csr"), 0, edges)
     options = {**DEFAULTS, **options}
-    V, N_star, V_star, h, timings = _solve(problem, normals / lengths, options)
-    return Surface(V[rank], F, b, N_star[rank], V_star[rank], h[rank], timings, options)
+    V, N_star, V_star, h, timings, moves = _solve(problem, normals / lengths, options)
+    return Surface(V[rank], F, b, N_star[rank], V_star[rank], h[rank], timings, options,
+                   refinement=moves)
 
 
 def _solve(problem: Problem, normals_in: np.ndarray, options: dict):
-    """Build the model and run the continuous stages once: ``(V, N*, V*, h, timings)``."""
+    """Build the model and run the continuous stages, then up to ``options["refine"]``
+    refinement rounds (``refine.py``): ``(V, N*, V*, h, timings, moves)``, ``moves`` the largest
+    vertex move of each round tried, in units of the mean edge length; the last is the one not
+    taken when ``refine.taken`` refuses it."""
+    options, rounds = _refine_option(options)
     model, keep, timings = build_model(problem, **options)
-    out = _evaluate(model, normals_in, timings, problem)
+    V, N_star, V_star, h, timings = _evaluate(model, normals_in, timings, problem)
     del keep
-    return out
+    V, N_star, h, moves = _refine_on_host(problem, normals_in, options, rounds, V, N_star, h, timings)
+    return V, N_star, V_star, h, timings, moves
 
 
+def _refine_option(options: dict) -> tuple[dict, int]:
+    """``(options without "refine", its number of rounds)``, checked."""
+    options = dict(options)
+    rounds = options.pop("refine", 0)
+    if not (isinstance(rounds, (int, np.integer)) and not isinstance(rounds, bool) and rounds >= 0):
+        raise OptionError(f"refine must be a number of rounds, an integer >= 0; got {rounds!r}")
+    if rounds and (options["method"] != "ours" or options["laplacian"] != "initial"):
+        raise OptionError("refinement applies to method 'ours' with laplacian 'initial' only")
+    return options, int(rounds)
+
+
+def _refine_on_host(problem: Problem, normals_in, options: dict, rounds: int, V, N_star, h,
+                    timings: dict, fixed: bool = False):
+    """Up to ``rounds`` refinement rounds from the surface ``V (n,3)`` (with its ``N*`` and
+    ``h``), each a model built on the current surface: ``(V, N*, h, moves)``. They stop at the
+    first round ``refine.taken`` refuses, unless ``fixed`` (then all are taken)."""
+    moves = []
+    for _ in range(rounds):
+        t = time.perf_counter()
+        model, keep, _ = build_model(problem, **options, initial=V)
+        X, N_round, _, h_round, _ = _evaluate(model, normals_in, {}, problem)
+        del keep
+        X = normal_update(V, X, problem.F)
+        moves.append(largest_move(V, X, problem.F))
+        timings["refine"] = timings.get("refine", 0.0) + time.perf_counter() - t
+        if not (fixed or taken(moves)):
+            break
+        V, N_star, h = X, N_round, h_round
+    return V, N_star, h, tuple(moves)
+
+
+@raised_as_solve_error()
 def _evaluate(model: Model, normals_in, timings: dict, problem: Problem | None = None):
     """Run the continuous stages of ``model`` once, checked: ``(V, N*, V*, h, timings)``;
     the host-side baselines (method4) also need the ``problem``."""
@@ -374,7 +570,15 @@ def _evaluate(model: Model, normals_in, timings: dict, problem: Problem | None =
         V = clock("solve", optimal_vertices(model, H))
         _check_final(model, H, V)
     h = jnp.sum(H * N_star, -1)
+    if model.rounds is not None:
+        V, N_star, h = clock("refine", _refined(model, jnp.asarray(normals_in), V))
     return np.asarray(V), np.asarray(N_star), np.asarray(model.V_star), np.asarray(h), timings
+
+
+@jax.jit
+def _refined(model: Model, normals_in: jax.Array, V: jax.Array):
+    """``model.rounds`` from the surface ``V (n,3)``: ``(V, N*, h)`` (``refine.refined``)."""
+    return refined(model.rounds, V, normalize(model.S @ normals_in))
 
 
 def _check_final(model: Model, H, V):
@@ -395,6 +599,15 @@ class NormalsToVertices:
     def __init__(self, model: Model, keep: list, disc: Discretization, options: dict):
         self.model, self._keep, self.discretization, self.options = model, keep, disc, options
 
+    def __repr__(self) -> str:
+        disc = self.discretization
+        tess = disc.tessellation
+        P, n = len(disc.network.points), len(tess.V0)
+        opts = ", ".join(f"{k} {v!r}" for k, v in self.options.items()
+                         if not (k == "soft_weight" and v is None))
+        return (f"NormalsToVertices(normals ({P},3) -> vertices ({n},3); {tess.n_constrained} on "
+                f"the curves, {len(tess.F)} faces, spacing {disc.resampling.spacing:.4g}; {opts})")
+
     def __call__(self, normals: jax.Array) -> jax.Array:
         return vertices_from_normals(self.model, normals)
 
@@ -413,15 +626,30 @@ def normals_to_vertices(net: CurveNetwork, spacing: float | None = None, **optio
     """``(fn, n0)``: ``fn`` maps input normals ``(P,3)`` to output vertices ``(n,3)`` (see
     :class:`NormalsToVertices`); ``n0 (P,3)`` are the network's own normals.
 
-    Options as for :func:`surface`.
+    Options as for :func:`surface`. With ``refine``, the rounds that :func:`surface` takes for
+    the network's own normals are fixed and differentiated through (``refine.refined``; hard
+    constraints and the area energy only).
     """
-    options = {**DEFAULTS, **options}
-    if options["method"] in HOST_BASELINES:
-        raise OptionError(f"method {options['method']!r} is solved with SciPy outside JAX and has no "
-                          "differentiable map; use surface() for it")
+    net = as_network(net)
+    options, rounds = _refine_option({**DEFAULTS, **options})
+    if options["method"] in HOST_BASELINES + PEERS:
+        raise OptionError(f"method {options['method']!r} is solved outside JAX (SciPy or pymeshlab) and "
+                          "has no differentiable map; use surface() for it")
+    if rounds and (options["soft_weight"] is not None or options["energy"] != "area"):
+        raise OptionError("the differentiable refinement takes hard constraints and the area energy "
+                          "(the defaults); use surface() for refine with other options")
     disc = discretize(net, spacing)
-    model, keep, _ = build_model(Problem.of(disc), **options, many_solves=True)
-    return NormalsToVertices(model, keep, disc, options), jnp.asarray(net.normals)
+    problem = Problem.of(disc)
+    model, keep, _ = build_model(problem, **options, many_solves=True)
+    if rounds:
+        # the rounds taken for the network's own normals, then fixed: the map is smooth
+        V, N_star, _, h, _ = _evaluate(model, net.normals, {}, problem)
+        moves = _refine_on_host(problem, net.normals, options, rounds, V, N_star, h, {})[-1]
+        taken_ = rounds_taken(moves)
+        if taken_:
+            model = replace(model, rounds=Rounds.of(problem.F, LaplacianPattern.of(problem.F, problem.n),
+                                                    problem.X_c, taken_, options["curvature"]))
+    return NormalsToVertices(model, keep, disc, {**options, "refine": rounds}), jnp.asarray(net.normals)
 
 
 #: The default options of :func:`surface` (and of the CLI), read off its signature.

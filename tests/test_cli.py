@@ -3,6 +3,7 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import igl
 import numpy as np
@@ -80,3 +81,45 @@ def test_bench_passes_its_options_on(monkeypatch):
     with pytest.raises(SystemExit) as e:
         main(["surface", "--example", "sphere", "--no-such-option"])
     assert e.value.code == 2
+
+
+def _script_module(folder: str, name: str):
+    """``folder/name.py`` of the repository as a module (its folder on the path, as scripts have it)."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / folder / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(f"_{folder}_{name}", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_quick_runs_never_replace_committed_results(tmp_path, monkeypatch, capsys):
+    """``bench --quick`` and ``reproduce NAME --quick`` write to out/quick/ unless given --out; a
+    full run writes the committed results; the benchmark's picture follows --out; no n^nan."""
+    monkeypatch.chdir(tmp_path)
+    bench = _script_module("benchmarks", "bench_pipeline")
+    pictures = []
+    monkeypatch.setattr(bench, "bench_one", lambda shape, n, runs: {"shape": shape, "n_vertices": n})
+    monkeypatch.setattr(bench, "markdown", lambda rows: "| table |\n")
+    monkeypatch.setattr(bench, "plot", lambda rows, path: pictures.append(path))
+    monkeypatch.setattr(bench, "RESULTS", tmp_path / "committed")
+    bench.main(["--quick"])
+    quick = tmp_path / "out" / "quick"
+    assert sorted(p.name for p in quick.iterdir()) == ["bench_pipeline.json", "bench_pipeline.md"]
+    assert pictures == [bench.QUICK_OUT / "bench_scaling.png"]
+    assert not (tmp_path / "committed").exists()
+    assert "nan" not in capsys.readouterr().out + (quick / "bench_pipeline.md").read_text()
+    bench.main(["--quick", "--out", "elsewhere"])
+    assert pictures[-1] == tmp_path.joinpath("elsewhere", "bench_scaling.png").relative_to(tmp_path)
+    assert (tmp_path / "elsewhere" / "bench_pipeline.md").is_file()
+    bench.main(["--sizes", "2500"])  # a full run: the committed folders
+    assert (tmp_path / "committed" / "bench_pipeline.md").is_file()
+    assert pictures[-1] == bench.PAPER_FIGS / "bench_scaling.png"
+
+    experiment = _script_module("experiments", "_experiment")
+    assert experiment.arguments("doc", argv=["--quick"]).out == experiment.QUICK_OUT
+    assert experiment.arguments("doc", argv=[]).out == experiment.PAPER_FIGS
+    assert experiment.PAPER_FIGS == Path(__file__).resolve().parents[1] / "paper_figs"
+    assert experiment.arguments("doc", argv=["--quick", "--out", "mine"]).out == Path("mine")

@@ -9,6 +9,7 @@ constraints cannot be reached from the command line (every network constrains it
 vertices) and is tested through surface_mesh."""
 
 import re
+import warnings
 from dataclasses import dataclass
 from typing import Callable
 
@@ -96,13 +97,19 @@ FAILURES = [
             ("--spacing", "0.05")),
     Failure("spacing-too-fine-for-curves", lambda get: examples.sphere(spacing=0.3), OptionError,
             "spacing 1e-05 would put about 1.89e+06 vertices on the curves alone; use a spacing of "
-            "3.77e-05 or more", ("--spacing", "1e-5")),
+            "0.00355 or more", ("--spacing", "1e-5")),
     Failure("spacing-too-fine-for-patches", lambda get: examples.sphere(spacing=0.3), OptionError,
             "spacing 0.0017 would make about 4.43e+06 vertices, more than the 4e+06 curvejax builds; "
             "use a spacing of 0.00358 or more", ("--spacing", "1.7e-3")),
+    # the loop itself is sampled more finely (a triangle); then nothing is left inside it
     Failure("spacing-too-coarse-for-a-loop", lambda get: circle_net(True), OptionError,
-            "spacing 10 leaves the cycle through node 0 along curve 0 with 1 vertex(es)",
-            ("--spacing", "10")),
+            "spacing 10 leaves no vertex inside the patches", ("--spacing", "10")),
+    Failure("spacing-zero", lambda get: examples.sphere(spacing=0.3), OptionError,
+            "spacing must be a positive number; got 0.0. Leave it out for the default, the median "
+            "input sample spacing (0.318 for this network)", ("--spacing", "0")),
+    Failure("mesh-given-as-network", lambda get: "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n", FormatError,
+            "{path}, line 1: this is a triangle mesh (OFF), not a curve network: give a .net",
+            contains="curvejax.surface_mesh(V0, F, b, positions, normals)"),
     Failure("spacing-leaves-no-free-vertex", lambda get: examples.sphere(spacing=0.3), OptionError,
             "spacing 100 leaves no vertex inside the patches", ("--spacing", "100")),
 ]
@@ -206,6 +213,87 @@ def test_cg_not_converged_through_the_cli(tmp_path, capsys):
     argv = ["surface", str(path), "--spacing", "0.025", "-o", str(tmp_path / "lens.obj")]
     status, err = run_cli(argv + ["--solver", "cg"], tmp_path, capsys)
     assert status == 2 and len(err) == 1
-    assert re.match(r"error: the final solve did not converge \(relative residual [0-9.e-]+\); CG "
-                    r"stopped at its limit of [0-9]+ iterations; use solver='direct'", err[0]), err[0]
+    # CG raises inside the compiled solve, before the host could check the residual
+    assert re.match(r"error: the CG solve did not converge: it stopped at its limit of [0-9]+ "
+                    r"iterations \(relative tolerance 1e-12\); use solver='direct'", err[0]), err[0]
     assert main(argv + ["--solver", "direct"]) == 0
+
+
+# -- files cut short, meshes, paths ------------------------------------------------------------
+
+
+def cut_lilium(tmp_path, lilium, ending: str):
+    """The lilium's file cut just after ``ending``, the last place it occurs (no line break)."""
+    text = open(lilium.source).read()
+    path = tmp_path / "cut.net"
+    path.write_text(text[: text.rindex(ending) + len(ending)])
+    return path
+
+
+def test_cut_file_that_still_surfaces_warns(tmp_path, capsys, lilium):
+    """Cut between two indices, curve 2 stops at 34, a sample of curve 0: a valid-looking network,
+    surfaced (status 0), with one warning: the folded patches were laid on a circle, and the last
+    line has no line break, the curve on it maybe incomplete."""
+    path = cut_lilium(tmp_path, lilium, " 344 34")
+    out = tmp_path / "cut.obj"
+    assert main(["surface", str(path), "-o", str(out)]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    cut = ("line 409, the file's last, ends without a line break, as a file cut short does: if it "
+           "was, curve 2 on that line is incomplete; check the end of the file")
+    assert err == [f"warning: {path}: patches [0] folded when projected on their planes and were "
+                   f"embedded on a circle instead; the surface there may be poor ({cut})"]
+    assert out.stat().st_size > 0
+
+
+def test_cut_file_error_points_at_the_cut(tmp_path, capsys, lilium):
+    """Cut mid-number, curve 2's last index (34 of 345) is a sample of curve 0: the error is about
+    curve 0 (line 405), and its one line names the cut on line 409 and curve 2 as well."""
+    path = cut_lilium(tmp_path, lilium, " 338 339 34")
+    status, err = run_cli(["surface", str(path), "-o", str(tmp_path / "c.obj")], tmp_path, capsys)
+    assert status == 2 and len(err) == 1
+    assert err[0].startswith(f"error: {path}, line 405: a segment of curve 0 (between nodes 0 and 34)")
+    assert err[0].endswith("(note: line 409, the file's last, ends without a line break, as a file "
+                           "cut short does: if it was, curve 2 on that line is incomplete; check "
+                           "the end of the file)")
+
+
+def test_file_without_a_line_break_at_its_end_warns(tmp_path, lilium):
+    """Complete but for its last line break: the same network, and a warning when surfaced (the
+    lilium's own file, with it, none)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        discretize(read_net(lilium.source), 0.08)
+    path = tmp_path / "unterminated.net"
+    path.write_text(open(lilium.source).read().rstrip("\n"))
+    net = read_net(path)
+    np.testing.assert_array_equal(net.points, lilium.points)
+    with pytest.warns(UserWarning, match="line 409, the file's last, ends without a line break"):
+        discretize(net, 0.08)
+
+
+def test_too_fine_spacing_suggests_one_that_passes_every_size_guard():
+    """The curves-alone guard alone would suggest 3.77e-05, which the patches' guard refuses; the
+    suggestion is the spacing that passes both, rounded up so that as printed it still does."""
+    from curvejax.cycles import find_cycles
+    from curvejax.errors import SpacingError
+    from curvejax.resample import MAX_VERTICES, resample
+    from curvejax.tessellate import _AREA_PER_VERTEX, patches_area
+
+    net = examples.sphere()
+    with pytest.raises(SpacingError, match=r"use a spacing of (\S+) or more") as e:
+        discretize(net, 1e-5)
+    h = float(re.search(r"use a spacing of (\S+) or more", str(e.value)).group(1))
+    assert h >= e.value.least
+    rs = resample(net, h)  # the curves' guard passes
+    area = patches_area(rs, find_cycles(rs))
+    assert area / (_AREA_PER_VERTEX * h**2) <= MAX_VERTICES  # and so does the patches'
+    assert area / (_AREA_PER_VERTEX * (0.99 * h) ** 2) > MAX_VERTICES / 4.2  # not far too coarse
+
+
+def test_surface_takes_a_path(lilium, tmp_path):
+    s = curvejax.surface(lilium.source, spacing=0.08)
+    t = curvejax.surface(lilium, spacing=0.08)
+    np.testing.assert_array_equal(s.vertices, t.vertices)
+    with pytest.raises(OptionError, match="a curve network must be a CurveNetwork .* or the path of "
+                                          "a .net file; got int"):
+        curvejax.surface(3)

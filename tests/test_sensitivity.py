@@ -11,7 +11,7 @@ import curvejax
 from curvejax import examples
 from curvejax.errors import OptionError
 from curvejax.pipeline import vertices_from_normals
-from curvejax.sensitivity import rotate
+from curvejax.jacobians import rotate
 from curvejax.solvers.direct import host_calls
 
 BACKENDS = ("direct", "cg")
