@@ -80,3 +80,12 @@ def _normalize_jvp(primals, tangents):
     U = scale(inv, X)
     tangent = lambda T: scale(inv, project_out(U, T))  # noqa: E731
     return U, linear_map(tangent, tangent, dX, X.shape[0])
+
+
+def vertex_normals_jax(V: jax.Array, F: jax.Array) -> jax.Array:
+    """:func:`vertex_normals` in JAX, differentiable: ``N (n,3)``; a vertex whose faces cancel
+    (a fold) gets a zero normal rather than NaN."""
+    X = V[F]
+    face = cross(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0])
+    N = jax.ops.segment_sum(jnp.concatenate([face, face, face]), F.T.ravel(), num_segments=V.shape[0])
+    return N / jnp.sqrt(dot(N, N) + 1e-200)[:, None]

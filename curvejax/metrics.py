@@ -16,6 +16,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from .align import kabsch
+from .geometry import vertex_normals  # noqa: F401  (also metrics.vertex_normals, as before)
 from .curvature import cotan_mean_curvature_vectors
 from .errors import OptionError
 
@@ -55,13 +56,6 @@ def hausdorff(V1: np.ndarray, F1: np.ndarray, V2: np.ndarray, F2: np.ndarray) ->
     ``max(max_i d(V1_i, mesh2), max_j d(V2_j, mesh1))`` (exact point-to-triangle distances; the
     vertices sample each surface)."""
     return float(max(point_mesh_distance(V1, V2, F2).max(), point_mesh_distance(V2, V1, F1).max()))
-
-
-def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """``N (n,3)``: unit vertex normals of the mesh ``V (n,3), F (m,3)``, the area-weighted
-    mean of the face normals around each vertex (libigl; the normals ``viz.isophotes`` uses)."""
-    return np.asarray(igl.per_vertex_normals(np.asarray(V, float), np.asarray(F, np.int64),
-                                             igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_AREA))
 
 
 def mean_curvature(V: np.ndarray, F: np.ndarray) -> np.ndarray:

@@ -58,7 +58,7 @@ import optimistix as optx
 from .calibrate import METHODS, TOL
 from .curvature import curvature_targets_on
 from .errors import OptionError
-from .geometry import cross, dot, tangent_basis
+from .geometry import dot, tangent_basis, vertex_normals_jax
 from .network import CurveNetwork
 from .operators import cotangents, voronoi_areas
 from .pipeline import Model, NormalsToVertices, propagated_normals, vertices_from_normals
@@ -331,14 +331,6 @@ def _laplacian_times(V: jax.Array, F: jax.Array, X: jax.Array) -> jax.Array:
     return jnp.zeros_like(X).at[i].add(d).at[j].add(-d)
 
 
-def _vertex_normals(V: jax.Array, F: jax.Array) -> jax.Array:
-    """``(n,3)``: unit area-weighted vertex normals of ``V (n,3), F (m,3)``."""
-    X = V[F]
-    n = cross(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0])
-    s = jnp.zeros_like(V).at[F].add(jnp.repeat(n[:, None], 3, 1))
-    # a vertex whose faces cancel (a fold) gets a zero normal rather than NaN
-    return s / jnp.sqrt(jnp.sum(s * s, -1, keepdims=True) + 1e-200)
-
 
 def objective_value(objective: str, model: Model, normals: jax.Array) -> jax.Array:
     """The fairness ``objective`` (module docstring; one of :data:`OBJECTIVES`) of the surface
@@ -350,7 +342,7 @@ def objective_value(objective: str, model: Model, normals: jax.Array) -> jax.Arr
     if objective in ("residual", "normals"):
         N_star = propagated_normals(model, normals)
         if objective == "normals":
-            d = _vertex_normals(V, F) - N_star
+            d = vertex_normals_jax(V, F) - N_star
             return jnp.sum(keep * model.A_star * jnp.sum(d * d, -1))
         H = curvature_targets_on(model.E_star, N_star, F, model.rim, model.curvature)
         r = -_laplacian_times(model.V_star, F, V) / model.A_star[:, None] - H
@@ -360,7 +352,7 @@ def objective_value(objective: str, model: Model, normals: jax.Array) -> jax.Arr
     if objective == "curvature":
         return jnp.sum(keep * A * jnp.sum(hvec * hvec, -1))
     if objective == "mvc":
-        h = jnp.sum(hvec * _vertex_normals(V, F), -1)
+        h = jnp.sum(hvec * vertex_normals_jax(V, F), -1)
         w = 0.5 * cotangents(V[F])
         i, j = F[:, [1, 2, 0]], F[:, [2, 0, 1]]
         return jnp.sum(w * keep[i] * keep[j] * (h[i] - h[j]) ** 2)

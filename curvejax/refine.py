@@ -33,7 +33,7 @@ from jax.experimental import sparse as jsparse
 
 from .curvature import curvature_targets, mean_curvature_vectors_on, opposite_edges
 from .errors import SolveError
-from .geometry import cross, dot, normalize, vertex_normals
+from .geometry import dot, normalize, vertex_normals, vertex_normals_jax
 from .operators import _laplacian_values, voronoi_areas
 
 #: A round that moves no vertex by this many spacings (mean edge lengths) is not taken: the
@@ -179,10 +179,3 @@ def refine_round(r: Rounds, V: jax.Array, N_c: jax.Array):
     nv = vertex_normals_jax(V, r.F)
     return V + dot(X - V, nv)[:, None] * nv, N, dot(H, N)
 
-
-def vertex_normals_jax(V: jax.Array, F: jax.Array) -> jax.Array:
-    """:func:`curvejax.geometry.vertex_normals` in JAX, differentiable: ``N (n,3)``."""
-    X = V[F]
-    face = cross(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0])
-    N = jax.ops.segment_sum(jnp.concatenate([face, face, face]), F.T.ravel(), num_segments=V.shape[0])
-    return normalize(N)

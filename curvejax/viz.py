@@ -80,12 +80,9 @@ def _face_normals(V, F):
 def vertex_normals(V, F):
     """Unit vertex normals ``(n,3)`` of the mesh ``V (n,3)``, ``F (m,3)``: the area-weighted sum
     of the normals of the faces around each vertex. Vertices in no face get a zero normal."""
-    V, F = _mesh(V, F)
-    N = np.zeros_like(V)
-    fn = _face_normals(V, F)
-    for corner in range(3):
-        np.add.at(N, F[:, corner], fn)
-    return _unit(N)
+    from .geometry import vertex_normals as area_weighted  # the pipeline's own (refine.py)
+
+    return area_weighted(*_mesh(V, F))
 
 
 def _direction(elev, azim):
