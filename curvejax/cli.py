@@ -307,7 +307,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--refine", type=int, default=d["refine"], metavar="ROUNDS",
                    help="at most this many refinement rounds after the paper's solve, each taking "
                         "the metric, N* and formula (1) from the current surface; they stop once "
-                        "a round changes the surface by less than half a spacing (default "
+                        "a round's step is out of proportion to the one before (default "
                         f"{d['refine']}: the paper's surface; 5 helps on networks cut from real shapes)")
     p.add_argument("--stats", help="write sizes, timings and options to this .json file")
     p.add_argument("--render", help="write a picture of the surface to this .png file")

@@ -437,7 +437,8 @@ def surface(net: CurveNetwork | str | os.PathLike, spacing: float | None = None,
     ``"norm"`` (``curvature.py``; method4's ``b1`` too). ``energy``: ``"area"`` or ``"uniform"``
     (``solve.py``; ours only). ``refine``: at most this many refinement rounds after the paper's
     solve (``refine.py``; 0: the paper's surface; ours with ``laplacian="initial"`` only);
-    ``Surface.refinement`` records how far each round tried moved the surface.
+    ``Surface.refinement`` records the largest vertex move of the paper's solve from ``V*`` and
+    of each round tried (``refine.taken``).
     """
     net = as_network(net)
     options = dict(method=method, solver=solver, soft_weight=soft_weight, laplacian=laplacian,
@@ -513,14 +514,15 @@ def surface_mesh(V0: np.ndarray, F: np.ndarray, b: np.ndarray, positions: np.nda
 
 def _solve(problem: Problem, normals_in: np.ndarray, options: dict):
     """Build the model and run the continuous stages, then up to ``options["refine"]``
-    refinement rounds (``refine.py``): ``(V, N*, V*, h, timings, moves)``, ``moves`` the largest
-    vertex move of each round tried, in units of the mean edge length; the last is the one not
-    taken when ``refine.taken`` refuses it."""
+    refinement rounds (``refine.py``): ``(V, N*, V*, h, timings, moves)``, ``moves`` as for
+    ``refine.taken``: the paper's step, then one per round tried, the last refused if
+    ``refine.taken`` says so."""
     options, rounds = _refine_option(options)
     model, keep, timings = build_model(problem, **options)
     V, N_star, V_star, h, timings = _evaluate(model, normals_in, timings, problem)
     del keep
-    V, N_star, h, moves = _refine_on_host(problem, normals_in, options, rounds, V, N_star, h, timings)
+    V, N_star, h, moves = _refine_on_host(problem, normals_in, options, rounds, V_star, V, N_star, h,
+                                          timings)
     return V, N_star, V_star, h, timings, moves
 
 
@@ -535,12 +537,13 @@ def _refine_option(options: dict) -> tuple[dict, int]:
     return options, int(rounds)
 
 
-def _refine_on_host(problem: Problem, normals_in, options: dict, rounds: int, V, N_star, h,
-                    timings: dict, fixed: bool = False):
-    """Up to ``rounds`` refinement rounds from the surface ``V (n,3)`` (with its ``N*`` and
-    ``h``), each a model built on the current surface: ``(V, N*, h, moves)``. They stop at the
-    first round ``refine.taken`` refuses, unless ``fixed`` (then all are taken)."""
-    moves = []
+def _refine_on_host(problem: Problem, normals_in, options: dict, rounds: int, V_star, V, N_star, h,
+                    timings: dict):
+    """Up to ``rounds`` refinement rounds from the paper's surface ``V (n,3)`` (with its ``N*``
+    and ``h``; ``V*`` the biharmonic surface it was solved from), each a model built on the
+    current surface: ``(V, N*, h, moves)``, ``moves`` as for ``refine.taken`` (empty without
+    rounds). They stop at the first round ``refine.taken`` refuses."""
+    moves = [largest_move(V_star, V, problem.F)] if rounds else []
     for _ in range(rounds):
         t = time.perf_counter()
         model, keep, _ = build_model(problem, **options, initial=V)
@@ -549,7 +552,7 @@ def _refine_on_host(problem: Problem, normals_in, options: dict, rounds: int, V,
         X = normal_update(V, X, problem.F)
         moves.append(largest_move(V, X, problem.F))
         timings["refine"] = timings.get("refine", 0.0) + time.perf_counter() - t
-        if not (fixed or taken(moves)):
+        if not taken(moves):
             break
         V, N_star, h = X, N_round, h_round
     return V, N_star, h, tuple(moves)
@@ -643,8 +646,8 @@ def normals_to_vertices(net: CurveNetwork, spacing: float | None = None, **optio
     model, keep, _ = build_model(problem, **options, many_solves=True)
     if rounds:
         # the rounds taken for the network's own normals, then fixed: the map is smooth
-        V, N_star, _, h, _ = _evaluate(model, net.normals, {}, problem)
-        moves = _refine_on_host(problem, net.normals, options, rounds, V, N_star, h, {})[-1]
+        V, N_star, V_star, h, _ = _evaluate(model, net.normals, {}, problem)
+        moves = _refine_on_host(problem, net.normals, options, rounds, V_star, V, N_star, h, {})[-1]
         taken_ = rounds_taken(moves)
         if taken_:
             model = replace(model, rounds=Rounds.of(problem.F, LaplacianPattern.of(problem.F, problem.n),

@@ -11,13 +11,14 @@ surface ``V``: cotangent weights and areas of ``V``, ``N*`` propagated with them
   let that tangential drift grow until triangles degenerate: only the part of each update along
   the current surface's normals is kept (:func:`normal_update`), which leaves the sampling
   that the planar triangulation gave.
-- Where ``V*`` is close to the shape (analytic networks), a further round changes the surface
-  by a small fraction of the spacing and leaves it no better, often slightly worse; where
-  ``V*`` is far off (real shapes), rounds move it by a spacing or more and bring it closer.
-  Rounds therefore stop, keeping the previous surface, as soon as one moves no vertex by
-  :data:`STOP_MOVE` spacings (the mean edge length) or more, or moves the surface further than
-  the round before did (the iteration is then not contracting), or after the number asked for
-  (:func:`taken`).
+- Where ``V*`` is close to the shape (analytic networks), a first round moves the surface by
+  less than an eighth of what the paper's solve moved ``V*`` by, and leaves it no better, often
+  slightly worse; where ``V*`` is far off (real shapes), it moves it by a quarter or more and
+  brings it closer. Those ratios hold at every spacing (a move measured in edge lengths would
+  grow as the spacing shrinks). A round is therefore taken only while the steps shrink
+  steadily, not abruptly: each at least :data:`STEP_RATIO` times the one before and no larger,
+  and at least :data:`MIN_FRACTION` of the paper's own step (:func:`taken`); the first refused
+  round stops them, keeping the previous surface.
 """
 
 from __future__ import annotations
@@ -36,22 +37,29 @@ from .errors import SolveError
 from .geometry import dot, normalize, vertex_normals, vertex_normals_jax
 from .operators import _laplacian_values, voronoi_areas
 
-#: A round that moves no vertex by this many spacings (mean edge lengths) is not taken: the
-#: change is then below the resolution of the mesh (``experiments/refinement.py`` measures it).
-STOP_MOVE = 0.5
+#: A round whose step (largest vertex move) is below this fraction of the step before it is not
+#: taken: the iteration was already at its fixed point to the method's accuracy. Measured
+#: (``experiments/refinement.py``): the first round's step over the paper's is 0.04-0.12 on the
+#: analytic networks and the cow's front, 0.25-0.62 on the other real shapes.
+STEP_RATIO = 0.2
+#: Nor a round whose step is below this fraction of the paper's own (``V*`` to the solve).
+MIN_FRACTION = 0.05
 
 
 def taken(moves) -> bool:
-    """Whether the last of the rounds whose largest moves are ``moves`` (in mean edge lengths,
-    :func:`largest_move`) is taken: it moved some vertex by :data:`STOP_MOVE` or more, and no
-    further than the round before it."""
-    return moves[-1] >= STOP_MOVE and (len(moves) < 2 or moves[-1] <= moves[-2])
+    """Whether the last round is taken, ``moves`` the largest vertex moves (:func:`largest_move`)
+    of the paper's solve from ``V*`` and then of each round so far: its step is no larger than
+    the one before, at least :data:`STEP_RATIO` of it and at least :data:`MIN_FRACTION` of the
+    paper's."""
+    last, before = moves[-1], moves[-2]
+    return STEP_RATIO * before <= last <= before and last >= MIN_FRACTION * moves[0]
 
 
 def rounds_taken(moves) -> int:
-    """How many of the rounds tried, whose largest moves are ``moves``, were taken (all but the
-    last when it was refused: rounds stop at the first refusal)."""
-    return len(moves) - (0 if not moves or taken(moves) else 1)
+    """How many rounds were taken, ``moves`` as for :func:`taken` (the paper's step first, then
+    one per round tried; rounds stop at the first refusal)."""
+    tried = max(len(moves) - 1, 0)
+    return tried if tried == 0 or taken(moves) else tried - 1
 
 
 def normal_update(V: np.ndarray, X: np.ndarray, F: np.ndarray) -> np.ndarray:

@@ -8,7 +8,7 @@ import curvejax
 from curvejax import examples, metrics
 from curvejax.errors import OptionError
 from curvejax.geometry import vertex_normals
-from curvejax.refine import STOP_MOVE, largest_move, normal_update, rounds_taken, taken
+from curvejax.refine import MIN_FRACTION, STEP_RATIO, largest_move, normal_update, rounds_taken, taken
 
 
 def grid(k=6):
@@ -48,24 +48,32 @@ def test_largest_move_is_in_mean_edge_lengths():
     assert largest_move(V, X, F) == pytest.approx(0.3 / mean_edge, rel=1e-14)
 
 
-def test_a_round_is_taken_when_it_moves_the_surface_and_contracts():
-    assert not taken([0.49]) and taken([0.5]) and taken([3.0])
-    assert taken([3.0, 1.2]) and not taken([3.0, 0.3]) and not taken([1.0, 1.4])
-    assert rounds_taken([]) == 0 and rounds_taken([0.2]) == 0 and rounds_taken([2.8, 1.2, 0.35]) == 2
-    assert rounds_taken([1.1, 0.8, 1.4]) == 2 and rounds_taken([2.0, 1.5]) == 2
+def test_a_round_is_taken_while_the_steps_shrink_steadily():
+    # moves: the paper's step from V*, then each round's
+    assert taken([2.4, 0.8]) and not taken([1.5, 0.09])  # spot's first round; the sphere's
+    assert not taken([2.4, 0.8, 0.9])  # a step that grows
+    assert taken([8.0, 2.8, 1.2]) and not taken([8.0, 2.8, 0.35])  # under 5% of the paper's step
+    assert not taken([10.0, 2.0, 0.39])  # under a fifth of the step before
+    assert STEP_RATIO * 1.0 == pytest.approx(0.2) and MIN_FRACTION == pytest.approx(0.05)
+    assert rounds_taken([]) == 0 and rounds_taken([1.5, 0.09]) == 0
+    assert rounds_taken([7.9, 2.84, 1.17, 0.35]) == 2 and rounds_taken([2.4, 0.8, 0.5]) == 2
 
 
 def test_sphere_takes_no_round_and_keeps_the_paper_surface():
-    """Where V* is close to the shape (an analytic network), the first round moves no vertex by
-    half a spacing: it is not taken, and the surface is the paper's, to the bit."""
+    """Where V* is close to the shape (an analytic network), the first round moves the surface by
+    a small fraction of what the paper's solve moved V* by: it is not taken, and the surface is
+    the paper's, to the bit."""
     net = examples.sphere(spacing=0.1)
     one = curvejax.surface(net, spacing=0.1)
     refined = curvejax.surface(net, spacing=0.1, refine=5)
-    assert len(refined.refinement) == 1 and refined.refinement[0] < STOP_MOVE
+    assert len(refined.refinement) == 2 and rounds_taken(refined.refinement) == 0
+    paper, first = refined.refinement
+    assert paper == pytest.approx(largest_move(one.initial_vertices, one.vertices, one.faces))
+    assert first < STEP_RATIO * paper
     np.testing.assert_array_equal(refined.vertices, one.vertices)
     d = np.abs(metrics.sphere_distance(refined.vertices))
     assert d.max() < 0.01  # the paper's accuracy on this coarse sphere, unchanged
-    assert refined.stats()["refinement_moves"] == [round(refined.refinement[0], 6)]
+    assert refined.stats()["refinement_moves"] == [round(m, 6) for m in refined.refinement]
 
 
 def test_lilium_refined_is_closer_to_its_reference(shared):
