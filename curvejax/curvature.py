@@ -80,8 +80,7 @@ def mean_curvature_vectors_on(E: jax.Array, N: jax.Array, F: jax.Array, n: int) 
 def _face_sums(N: jax.Array, F: jax.Array) -> jax.Array:
     """``(m,3)``: the sum of each face's three vertex normals."""
     # three gathers of rows rather than one (m,3,3) gather summed over corners: under vmap,
-    # XLA gave the latter a layout-changing copy (73 of 330 ms for 16 normal sets on Table 1's
-    # sphere); with three, a batch takes 0.82x the time, a single set the same
+    # XLA gave the latter a layout-changing copy (benchmarks/results/design_measurements.md)
     return N[F[:, 0]] + N[F[:, 1]] + N[F[:, 2]]
 
 
@@ -115,9 +114,8 @@ def curvature_targets_on(E: jax.Array, N: jax.Array, F: jax.Array, rim: jax.Arra
                          curvature: str) -> jax.Array:
     """``H (n,3)``: :func:`curvature_targets` of formula (1) on ``E = opposite_edges(V, F, A)``
     with unit normals ``N (n,3)``, as a function of ``N`` whose derivative is written out
-    (``autodiff.py``): on the 10k-vertex torus, a VJP of it by JAX's own rules took 5.4 ms
-    against 2.2 ms for the forward pass, YNNPACK's reductions over the length-3 axis among the
-    most of it; written out, 2.4 ms against 0.9 ms. Differentiable in ``N`` only."""
+    (``autodiff.py``): a VJP by JAX's own rules cost over twice the forward pass, YNNPACK's
+    reductions over the length-3 axis most of it (``benchmarks/results/design_measurements.md``). Differentiable in ``N`` only."""
     return _targets_forward(E, N, F, rim, curvature)[-1]
 
 

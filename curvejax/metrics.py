@@ -43,8 +43,8 @@ def summary(d: np.ndarray) -> dict:
 def point_mesh_distance(P: np.ndarray, V: np.ndarray, F: np.ndarray) -> np.ndarray:
     """``d (k,)``: exact distance from each point ``P (k,3)`` to the triangle mesh ``V, F``.
 
-    libigl's AABB tree: measured 9x faster than an exact k-d tree search of our own on 10k-vertex
-    spheres (0.045 s against 0.39 s), which is why libigl is a run-time dependency.
+    libigl's AABB tree: an order of magnitude faster than an exact k-d tree search of our own
+    (``benchmarks/results/design_measurements.md``), which is why libigl is a run-time dependency.
     """
     sq = igl.point_mesh_squared_distance(np.asarray(P, float), np.asarray(V, float),
                                          np.asarray(F, np.int64))[0]

@@ -81,8 +81,7 @@ class LaplacianPattern:
 
 def _unique_inverse(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``np.unique(key, return_inverse=True)`` for non-negative int64 ``key``: one plain sort of
-    each key packed with its position, several times faster than ``np.unique`` (numpy 2.4:
-    1.5 ms against 16 ms for 120k keys)."""
+    each key packed with its position, several times faster than ``np.unique`` (``benchmarks/results/design_measurements.md``)."""
     bits = max(int(len(key)).bit_length(), 1)
     if int(key.max(initial=0)).bit_length() + bits > 62:
         return np.unique(key, return_inverse=True)
@@ -97,8 +96,8 @@ def _unique_inverse(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 # The formulas are written once for both array modules (``xp``): JAX, jit-compiled, for
-# differentiable use, and numpy, in which the pipeline assembles its host-side matrices (at 10k
-# vertices, both matrices of the torus network: 6 ms against 9 ms dispatched to XLA on the CPU).
+# differentiable use, and numpy, in which the pipeline assembles its host-side matrices (faster
+# than dispatching each small step to XLA: benchmarks/results/design_measurements.md).
 
 
 def _corners(X, order, xp):
@@ -215,8 +214,7 @@ def to_scipy(A) -> sp.csr_matrix:
 class SparseMap:
     """A constant sparse matrix ``M (p,q)`` as a linear map ``x (q,d) -> M x``, its transpose
     ``MT`` stored for the reverse pass: JAX transposes a BCSR product by rebuilding the row
-    indices and scattering, at three times the product's cost (the resampling matrix of
-    Table 1's sphere: 1.5 against 0.45 ms)."""
+    indices and scattering, at several times the product's cost (``benchmarks/results/design_measurements.md``)."""
 
     M: jsparse.BCSR
     MT: jsparse.BCSR
@@ -231,8 +229,8 @@ class SparseMap:
 
 def from_scipy(A: sp.spmatrix) -> jsparse.BCSR:
     """A SciPy sparse matrix as a JAX BCSR matrix (sorted, unique): its products with dense
-    arrays run a third faster on the CPU than BCOO's (64k non-zeros, three columns: 0.78
-    against 1.17 ms), and the conversion needs no row indices."""
+    arrays run faster on the CPU than BCOO's (``benchmarks/results/design_measurements.md``), and the conversion needs no row
+    indices."""
     A = sp.csr_matrix(A)
     A.sum_duplicates()  # a check only, when A is canonical already
     return jsparse.BCSR((jnp.asarray(A.data), jnp.asarray(A.indices), jnp.asarray(A.indptr)),

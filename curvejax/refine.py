@@ -38,9 +38,8 @@ from .geometry import dot, normalize, vertex_normals, vertex_normals_jax
 from .operators import _laplacian_values, voronoi_areas
 
 #: A round whose step (largest vertex move) is below this fraction of the step before it is not
-#: taken: the iteration was already at its fixed point to the method's accuracy. Measured
-#: (``experiments/refinement.py``): the first round's step over the paper's is 0.04-0.12 on the
-#: analytic networks and the cow's front, 0.25-0.62 on the other real shapes.
+#: taken: the iteration was already at its fixed point to the method's accuracy (the ratios that
+#: set it: ``experiments/refinement.py``, ``paper_figs/refinement.md``).
 STEP_RATIO = 0.2
 #: Nor a round whose step is below this fraction of the paper's own (``V*`` to the solve).
 MIN_FRACTION = 0.05

@@ -37,19 +37,16 @@ from .direct import (CholeskyFactor, FactoredProduct, direct_matvec, direct_solv
 from .multigrid import Multigrid, multigrid, vcycle
 
 BACKENDS = ("direct", "cg")
-#: CG stops when every residual entry is below this times the largest right-hand side entry;
-#: measured on a sphere network (5k unknowns, multilevel preconditioner): 123 iterations and a
-#: solution within 3e-12 (relative) of the direct solver's (1e-10: 103 iterations, 8e-12, but
-#: central differences of a loss through it then drift by 2e-4).
+#: CG stops when every residual entry is below this times the largest right-hand side entry:
+#: looser tolerances save few iterations but let central differences of a loss through the
+#: solve drift (``benchmarks/results/design_measurements.md``).
 CG_TOL = 1e-12
 #: CG's tolerance for the transposed solves of the reverse pass (gradients). Their right-hand
-#: sides, cotangents, are rough: on the coarse sphere (1.1k unknowns) the two of a gradient
-#: took 56-59 iterations each at ``CG_TOL`` against 50-51 for the forward solves, making the
-#: reverse pass the longer. At 1e-9 they take 43-45, and the gradient of a weighted sum of
-#: the vertices stays within 5e-10 to 6.4e-10 (relative; two spacings) of the direct solver's
-#: (1e-11 at ``CG_TOL``):
-#: the forward solves need 1e-12 because central differences divide their error by the step,
-#: a gradient's error is the adjoint's. Forward-mode tangents (sensitivities) keep ``CG_TOL``.
+#: sides, cotangents, are rough and took more iterations at ``CG_TOL`` than the forward solves;
+#: at this tolerance the gradient stays well within the tests' bound of the direct solver's
+#: (``benchmarks/results/design_measurements.md``). The forward solves need ``CG_TOL`` because central differences divide their error
+#: by the step; a gradient's error is the adjoint's. Forward-mode tangents (sensitivities) keep
+#: ``CG_TOL``.
 CG_ADJOINT_TOL = 1e-9
 #: CG's iteration limit with the multilevel preconditioner (it needs about a hundred); with
 #: Jacobi the limit is ten times the number of unknowns.

@@ -10,14 +10,12 @@ symbolic factorisation), which depends only on where the non-zeros are, and the 
 factorisation. The analysis is the larger part here, and the pipeline's two biharmonic
 matrices, with planar and with ``V*`` weights, share one pattern: so PARDISO factors of the same
 pattern share one analysis (PARDISO's ``maxfct``), the second matrix costing a numeric
-factorisation only (sphere network, 10k / 20k / 39k unknowns: 0.015 / 0.035 / 0.116 s against
-0.035 / 0.082 / 0.197 s for the first).
+factorisation only.
 
-The factoriser is chosen by measurement (``benchmarks/bench_factorize.py``, 2 cores, medians,
-same sizes): MKL's PARDISO (through pypardiso's MKL, with the settings below) factorises in
-0.035 / 0.082 / 0.197 s, cholespy in 0.124 / 0.299 / 0.991 s, SciPy's SuperLU in
-0.250 / 0.671 / 2.011 s (libigl's whole ``harmonic``: 0.157 / 0.389 / 1.291 s). MKL exists for
-x86-64 only; elsewhere cholespy serves.
+The factoriser is chosen by measurement (``benchmarks/bench_factorize.py``): MKL's PARDISO
+(through pypardiso's MKL, with the settings below) factorises several times faster than
+cholespy and SciPy's SuperLU. MKL exists for x86-64 only; elsewhere cholespy serves. The
+figures: ``benchmarks/results/bench_factorize.md`` and ``benchmarks/results/design_measurements.md``.
 """
 
 from __future__ import annotations
@@ -60,12 +58,9 @@ _IDS = itertools.count()
 #: non-zeros (18 < 0).
 _PARDISO_IPARM = {1: 1, 2: 0, 8: 0, 10: 0, 11: 0, 13: 0, 18: -1, 25: 1}
 #: The factorisation (iparm 24) for a factor solved with a few times (``many_solves=False``) or
-#: many (True), measured on the sphere network's biharmonic system at 10k / 20k / 39k unknowns
-#: (``benchmarks/bench_factorize.py``): the classic one factorises in 0.035 / 0.082 / 0.197 s;
-#: the two-level one (24 = 1) orders for less fill (776k against 974k non-zeros at 10k), which
-#: costs more analysis (0.058 / 0.122 / 0.271 s in all) but speeds up the back-substitution of
-#: three right-hand sides, what re-solves for new normals are made of (2.1 / 4.4 / 15 ms
-#: against 4.4 / 9.8 / 22 ms).
+#: many (True): the classic one has the cheapest analysis; the two-level one (24 = 1) orders for
+#: less fill, which costs more analysis but speeds up the back-substitutions that re-solves for
+#: new normals are made of (``benchmarks/bench_factorize.py``).
 _FACTORISATION = {False: 0, True: 1}
 #: How many numeric factors one analysis serves (PARDISO's ``maxfct``).
 _MAX_FACTORS = 4
@@ -240,9 +235,9 @@ class FactoredProduct:
     ``Y -> C^T A^-1 Y``, and ``X -> A^-1 (r + C X)`` for a constant ``r (u,d)`` (or none), on the
     host, registered under ``handle``.
 
-    SciPy's product with three columns takes a fifth of XLA's CPU kernel's time (64k non-zeros:
-    0.14 against 0.7 ms), and its transpose, stored, spares the reverse pass JAX's transposition
-    of a sparse product (a scatter, twice the product's time). Keep it alive as long as traced
+    SciPy's product with three columns is several times faster than XLA's CPU kernel, and its
+    transpose, stored, spares the reverse pass JAX's transposition of a sparse product (a
+    scatter; figures in ``benchmarks/results/design_measurements.md``). Keep it alive as long as traced
     code may use its handle (it keeps its factor alive).
     """
 
@@ -333,9 +328,8 @@ def _callback(host, handle, b, rows=None):
     """``host(out, handle, b)`` from traced code, ``rows`` rows out (default: ``b``'s); vmap-able.
 
     On the CPU through ``buffer_callback``, which hands the host XLA's own buffers (the result
-    written in place): ``jax.pure_callback`` copies its arguments into new arrays first,
-    0.4-0.7 ms a call against 0.02-0.03 ms here for a ``(20356,3)`` array (four calls make a
-    gradient). ``pure_callback`` serves elsewhere (it copies device arrays to the host, where
+    written in place): ``jax.pure_callback`` copies its arguments into new arrays first, which
+    cost an order of magnitude more per call (``benchmarks/results/design_measurements.md``; four calls make a gradient). ``pure_callback`` serves elsewhere (it copies device arrays to the host, where
     ``buffer_callback`` would hand over device buffers) and where JAX has no ``buffer_callback``.
     """
     shape = lambda b: b.shape[:-2] + (b.shape[-2] if rows is None else rows,) + b.shape[-1:]  # noqa: E731

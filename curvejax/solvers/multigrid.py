@@ -14,8 +14,8 @@ restriction and prolongation, a dense solve on the coarsest level) is pure JAX, 
 accelerators and under ``vmap``. With symmetric smoothing the V-cycle is a symmetric positive
 definite operator, so ``P`` is one too, as CG requires.
 
-Measured on Table 1's sphere (19610 unknowns, relative residual 1e-10): 4685 iterations with
-Jacobi, 161 with this preconditioner (44 if ``L_UU^-1`` were exact).
+On Table 1's sphere it takes about thirty times fewer iterations than Jacobi (figures in
+``benchmarks/results/design_measurements.md``).
 """
 
 from __future__ import annotations
