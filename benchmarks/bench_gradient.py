@@ -20,8 +20,9 @@ steadier of the two, which the README quotes). Cases:
 - ``vmap``: 16 sets of 15-degree noisy normals through one ``jax.vmap`` of the map against a
   Python loop over them; the largest difference between the two results is printed too.
 
-CG runs on a coarse sphere only: on a CPU it needs thousands of iterations at full size
-(minutes per solve), which is why the direct solver is the CPU default.
+CG runs on a coarse sphere only: on a CPU it is far slower than the direct solver at full size
+(README, "Speed": a whole re-solve at 10k vertices), which is why the direct solver is the CPU
+default.
 """
 
 from __future__ import annotations

@@ -29,8 +29,8 @@ from .geometry import tangent_basis
 from .resample import MAX_VERTICES, Resampling, round_up
 
 #: Triangle's area bound, in units of h^2. With MIN_ANGLE = 30 it makes the mean edge of the
-#: interior triangles equal to h (1.005 h on Table 1's sphere at h = 0.0255, 19525 free vertices;
-#: paper 19545).
+#: interior triangles about h (``tests/test_tessellate.py`` checks it on Table 1's sphere, whose
+#: vertex count is in Table 1: README, ``paper_figs/table1.md``).
 AREA_FACTOR = 0.65
 #: Triangle's minimum angle (degrees) for quality triangles.
 MIN_ANGLE = 30

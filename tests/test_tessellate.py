@@ -1,7 +1,8 @@
 """Per-patch Triangle meshes merged into one mesh (curvejax.tessellate, paper Section 3.3).
 
-Measured on this code: Table 1's sphere (spacing 0.0255) has 738 constrained and 19525 free
-vertices (paper: 738 / 19545); its mean free-to-free edge is 1.005 h.
+Table 1's sphere (spacing 0.0255) has 738 constrained vertices, as the paper's, and a free
+count within 20% of the paper's 19545 (Table 1 gives ours); its mean free-to-free edge is about
+h.
 
 Triangle is given each polygon snapped to a grid of 2^-20 of its RMS radius (so that a rigid
 motion of the input gives the same mesh): the curve vertices' ``uv`` are their projections to
@@ -226,7 +227,7 @@ def test_table_1_sphere_sizes():
     t = d.tessellation
     n_free = len(t.V0) - t.n_constrained
     assert abs(t.n_constrained - 738) <= 0.1 * 738  # exactly 738
-    assert abs(n_free - 19545) <= 0.2 * 19545  # measured 19525
+    assert abs(n_free - 19545) <= 0.2 * 19545  # the paper's count; ours is in Table 1
     assert t.n_constrained == 738
     assert check_oriented_manifold(t.F, len(t.V0)) == 2
     assert t.fallback == ()
