@@ -27,7 +27,8 @@ from . import require_x64
 from .errors import NetworkError, OptionError, SolveError, SpacingError
 from .io import read_network
 from .network import CurveNetwork
-from .operators import LaplacianPattern, SparseMap, laplacian_and_areas, voronoi_areas
+from .operators import LaplacianPattern, laplacian_and_areas, voronoi_areas
+from .sparse import SparseMap
 from .propagate import biharmonic_matrix, propagate, propagate_normals, split
 from .resample import Resampling, resample, round_up
 from .solve import ENERGIES, EnergySystem, energy_matrices, energy_system, soft_weights, solve_positions

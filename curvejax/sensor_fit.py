@@ -16,7 +16,8 @@ from scipy.spatial.transform import Rotation
 from .calibrate import TOL, fit_loss, nearest_faces
 from .curvature import curvature_targets, mean_curvature_vectors_on, opposite_edges
 from .errors import OptionError
-from .operators import LaplacianPattern, SparseMap, laplacian_and_areas
+from .operators import LaplacianPattern, laplacian_and_areas
+from .sparse import SparseMap
 from .network import CurveNetwork
 from .pipeline import DEFAULTS, Problem, Surface, normals_to_vertices, propagated_normals, surface
 from .propagate import biharmonic_matrix, propagate, split

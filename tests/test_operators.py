@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 import curvejax  # noqa: F401  (float64)
-from curvejax.operators import LaplacianPattern, cotangent_laplacian, laplacian_and_areas, to_scipy, voronoi_areas
+from curvejax.operators import LaplacianPattern, cotangent_laplacian, laplacian_and_areas, voronoi_areas
+from curvejax.sparse import to_scipy
 
 
 @pytest.fixture(scope="module")

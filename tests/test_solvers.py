@@ -9,7 +9,8 @@ import pytest
 
 import curvejax  # noqa: F401
 from curvejax.errors import SolveError
-from curvejax.operators import laplacian_and_areas, to_scipy
+from curvejax.operators import laplacian_and_areas
+from curvejax.sparse import to_scipy
 from curvejax.propagate import biharmonic_matrix, split
 from curvejax.solvers import check_converged, raised_as_solve_error, solve, spd_system
 

@@ -30,7 +30,7 @@ from jax.experimental import sparse as jsparse
 
 from ..autodiff import linear_map
 from ..errors import CurvejaxError, OptionError, SolveError
-from ..operators import SparseMap, from_scipy
+from ..sparse import SparseMap, from_scipy
 from .cg import cg_solve
 from .direct import (CholeskyFactor, FactoredProduct, direct_matvec, direct_solve, product_apply,
                      product_transpose, registered)

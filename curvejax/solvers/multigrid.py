@@ -29,7 +29,7 @@ import pyamg
 import scipy.sparse as sp
 from jax.experimental import sparse as jsparse
 
-from ..operators import from_scipy
+from ..sparse import from_scipy
 
 #: weighted-Jacobi sweeps before and after each coarse correction, and the damping factor
 #: (divided by the spectral radius of D^-1 A), pyamg's recommendation for smoothed aggregation.
