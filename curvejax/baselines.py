@@ -54,7 +54,7 @@ MIN_FREE_NEIGHBOURS = 4
 def baseline_matrices(method: str, L: sp.spmatrix, M: np.ndarray, biharmonic: sp.spmatrix | None = None
                       ) -> tuple[sp.csr_matrix, sp.csr_matrix]:
     """``(Q (n,n), G (n,n))`` of a positions-only baseline in the form of the final solve
-    (``solve.py``): ``Q_ff V_f = -Q_fc X_c - (G H)_f`` with ``G = 0``. ``L (n,n)`` is ``L_s``,
+    (``energy.py``): ``Q_ff V_f = -Q_fc X_c - (G H)_f`` with ``G = 0``. ``L (n,n)`` is ``L_s``,
     ``M (n,)`` the vertex areas; ``biharmonic``: ``L M^-1 L`` when the caller has it.
     ``"method4"`` shares the biharmonic operator here; its curvature constraints are added by
     :func:`method4`."""

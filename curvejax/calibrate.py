@@ -49,7 +49,13 @@ from .jacobians import normals_map, rotate
 from .solvers import raised_as_solve_error
 
 #: Optimisers by name: optimistix's minimisers (``rtol``, ``atol`` on the step and the loss).
-METHODS = {"lbfgs": optx.LBFGS, "bfgs": optx.BFGS}
+OPTIMIZERS = {"lbfgs": optx.LBFGS, "bfgs": optx.BFGS}
+
+
+def check_optimizer(name: str):
+    """Raise :class:`OptionError` unless ``name`` is one of :data:`OPTIMIZERS`."""
+    if name not in OPTIMIZERS:
+        raise OptionError(f"unknown optimizer {name!r}; choose one of {', '.join(map(repr, OPTIMIZERS))}")
 #: Triangles each target point may be nearest to (see the module docstring).
 CANDIDATES = 8
 #: Stop when a step changes the unknowns (radians) and the loss (in units of the spacing
@@ -251,8 +257,8 @@ class _reporting:
             self.bar.close()
 
 
-@partial(jax.jit, static_argnames=("steps", "method", "report"))
-def _minimise(fit: Fit, scale, steps: int, method: str, report: bool = False):
+@partial(jax.jit, static_argnames=("steps", "optimizer", "report"))
+def _minimise(fit: Fit, scale, steps: int, optimizer: str, report: bool = False):
     """``(θ (steps,P,2), E (steps,), taken)``: ``steps`` optimiser steps on ``fit.loss / scale``
     from ``θ = 0``; after the solver stops, the remaining steps repeat its result. ``report``:
     each step taken calls the host with its number and loss (:func:`_report_step`)."""
@@ -260,7 +266,7 @@ def _minimise(fit: Fit, scale, steps: int, method: str, report: bool = False):
     def objective(theta, _):
         return fit.loss(theta) / scale, None
 
-    solver = METHODS[method](rtol=TOL, atol=TOL)
+    solver = OPTIMIZERS[optimizer](rtol=TOL, atol=TOL)
     y0 = jnp.zeros((fit.start.shape[0], 2), fit.start.dtype)
     tags = frozenset()
     f_struct = jax.ShapeDtypeStruct((), fit.start.dtype)
@@ -291,12 +297,12 @@ def _minimise(fit: Fit, scale, steps: int, method: str, report: bool = False):
 
 @raised_as_solve_error()
 def calibrate_normals(net: CurveNetwork, target_points, spacing: float | None = None,
-                      steps: int = 100, method: str = "lbfgs", *, fn: NormalsToVertices | None = None,
+                      steps: int = 100, optimizer: str = "lbfgs", *, fn: NormalsToVertices | None = None,
                       verbose: bool = False, callback=None, **options) -> CalibrationResult:
     """Input normals whose surface best fits ``target_points (T,3)``, starting from ``net``'s.
 
     Minimises the mean squared point-to-triangle distance from the targets to the surface over
-    unit input normals (module docstring) with ``steps`` steps of ``method`` (``"lbfgs"`` or
+    unit input normals (module docstring) with ``steps`` steps of ``optimizer`` (``"lbfgs"`` or
     ``"bfgs"``); it stops earlier once a step changes nothing. ``spacing`` and ``options`` as
     for :func:`curvejax.surface`; ``fn`` (from :func:`curvejax.normals_to_vertices` on a
     network with the same points and curves) reuses its factorisations.
@@ -305,8 +311,7 @@ def calibrate_normals(net: CurveNetwork, target_points, spacing: float | None = 
     called after every step taken (``step`` from 1, ``loss`` the ``E`` of ``history[step - 1]``).
     Either makes the compiled loop call the host once a step.
     """
-    if method not in METHODS:
-        raise OptionError(f"unknown method {method!r}; choose one of {', '.join(map(repr, METHODS))}")
+    check_optimizer(optimizer)
     if not (isinstance(steps, (int, np.integer)) and steps >= 1):
         raise OptionError(f"steps must be a positive integer; got {steps!r}")
     targets = np.asarray(target_points, dtype=float)
@@ -321,7 +326,7 @@ def calibrate_normals(net: CurveNetwork, target_points, spacing: float | None = 
     report = bool(verbose) or callback is not None
     with _reporting(callback, bool(verbose), int(steps)):
         thetas, losses, taken = jax.block_until_ready(
-            _minimise(fit, scale, int(steps), method, report=report))
+            _minimise(fit, scale, int(steps), optimizer, report=report))
     seconds = time.perf_counter() - t
     taken = int(taken)
     trajectory = np.asarray(jax.vmap(fit.normals)(thetas[:taken]))

@@ -25,7 +25,7 @@ normals.
 
 **Optimisation** (:func:`infer_normals`). Downstream of the pipeline, like ``calibrate.py``:
 minimise a fairness objective of the surface ``V = normals_to_vertices(...)(normals(u, c))``
-over ``(u, c)`` with optimistix's L-BFGS (``calibrate.METHODS``), the objective divided by its
+over ``(u, c)`` with optimistix's L-BFGS (``calibrate.OPTIMIZERS``), the objective divided by its
 value at the start, plus ``prior`` times the mean of ``(u, c)^2``: fairness alone has minima
 far from the true normals, which the prior keeps the steps away from. The parameters of the
 boundary curves stay zero: a rim's normals change the fairness of the surface inside little,
@@ -55,7 +55,7 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
-from .calibrate import METHODS, TOL
+from .calibrate import OPTIMIZERS, TOL, check_optimizer
 from .curvature import curvature_targets_on
 from .errors import OptionError
 from .geometry import dot, tangent_basis, vertex_normals_jax
@@ -376,11 +376,11 @@ def _loss(problem: Inference, params, objective: str):
     return problem.loss(params, objective)
 
 
-@partial(jax.jit, static_argnames=("objective", "steps", "method"))
-def _minimise(problem: Inference, scale, prior, objective: str, steps: int, method: str):
+@partial(jax.jit, static_argnames=("objective", "steps", "optimizer"))
+def _minimise(problem: Inference, scale, prior, objective: str, steps: int, optimizer: str):
     """``(params, loss, steps taken)``: at most ``steps`` optimiser steps on the loss over
     ``scale`` plus ``prior`` times the mean squared parameter, from zero."""
-    solver = METHODS[method](rtol=TOL, atol=TOL)
+    solver = OPTIMIZERS[optimizer](rtol=TOL, atol=TOL)
 
     def total(p, _):
         size = sum(x.size for x in p)
@@ -417,19 +417,18 @@ class InferenceResult:
 
 
 def infer_normals(net, objective: str = "normals", steps: int = INFER_STEPS, spacing: float | None = None,
-                  method: str = "lbfgs", *, start=None, prior: float = PRIOR,
+                  optimizer: str = "lbfgs", *, start=None, prior: float = PRIOR,
                   fn: NormalsToVertices | None = None, **options) -> InferenceResult:
     """Normals for the points and curves of ``net`` (a :class:`CurveNetwork`, whose normals
     are ignored, or :class:`curvejax.polylines.Polylines`): the initial normals (module
-    docstring), then ``steps`` steps of ``method`` minimising ``objective`` of the surface
+    docstring), then ``steps`` steps of ``optimizer`` minimising ``objective`` of the surface
     (``steps=0``: the initial normals alone). ``start (P,3)``: start from these normals instead
     (``frames``). ``prior``: the weight of ``mean((u, c)^2)`` added to the objective (over its
     starting value), which keeps the normals near the start. ``spacing`` and ``options`` as for
     :func:`curvejax.surface`; ``fn`` reuses a map built on the same points and curves."""
     if objective not in OBJECTIVES:
         raise OptionError(f"unknown objective {objective!r}; choose one of {', '.join(OBJECTIVES)}")
-    if method not in METHODS:
-        raise OptionError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
+    check_optimizer(optimizer)
     if not (isinstance(steps, (int, np.integer)) and steps >= 0):
         raise OptionError(f"steps must be a non-negative integer; got {steps!r}")
     fr = frames(net, start)
@@ -443,7 +442,7 @@ def infer_normals(net, objective: str = "normals", steps: int = INFER_STEPS, spa
     t = time.perf_counter()
     loss0 = float(_loss(problem, fr.zeros(), objective))
     params, loss, taken = jax.block_until_ready(
-        _minimise(problem, jnp.asarray(loss0), jnp.asarray(float(prior)), objective, int(steps), method))
+        _minimise(problem, jnp.asarray(loss0), jnp.asarray(float(prior)), objective, int(steps), optimizer))
     N = np.asarray(fr.normals(params))
     return InferenceResult(N, N0, objective, loss0, float(loss), int(taken),
                            time.perf_counter() - t, start.with_normals(N))

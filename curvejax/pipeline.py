@@ -31,7 +31,7 @@ from .operators import LaplacianPattern, laplacian_and_areas, voronoi_areas
 from .sparse import SparseMap
 from .propagate import biharmonic_matrix, propagate, propagate_normals, split
 from .resample import Resampling, resample, round_up
-from .solve import ENERGIES, EnergySystem, energy_matrices, energy_system, soft_weights, solve_positions
+from .energy import ENERGIES, EnergySystem, energy_matrices, energy_system, soft_weights, solve_positions
 from .solvers import (BACKENDS, SolvedProduct, default_backend, raised_as_solve_error, residual_check,
                       solved_product, spd_system, unknown_factors)
 from .refine import Rounds, largest_move, normal_update, refined, rounds_taken, taken
@@ -432,11 +432,11 @@ def surface(net: CurveNetwork | str | os.PathLike, spacing: float | None = None,
     (equation (4), k = 2); or the peer ``"poisson"``, screened Poisson of the input samples,
     its own mesh (``baselines.poisson``; pymeshlab). ``solver``: ``"direct"``, ``"cg"`` or ``"auto"``. ``soft_weight``:
     None for hard constraints, else the dimensionless weight of Section 4.5's soft constraints
-    (see ``solve.py``; ours only). ``laplacian``: cotangent weights of ours from the propagated
+    (see ``energy.py``; ours only). ``laplacian``: cotangent weights of ours from the propagated
     positions ``V*`` (``"initial"``) or the per-patch planar triangulations (``"planar"``, the
     paper's; the baselines always take these, as ``V*`` does). ``curvature``: ``"signed"`` or
     ``"norm"`` (``curvature.py``; method4's ``b1`` too). ``energy``: ``"area"`` or ``"uniform"``
-    (``solve.py``; ours only). ``refine``: at most this many refinement rounds after the paper's
+    (``energy.py``; ours only). ``refine``: at most this many refinement rounds after the paper's
     solve (``refine.py``; 0: the paper's surface; ours with ``laplacian="initial"`` only);
     ``Surface.refinement`` records the largest vertex move of the paper's solve from ``V*`` and
     of each round tried (``refine.taken``).

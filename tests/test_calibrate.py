@@ -165,8 +165,8 @@ def test_calibration_recovers_the_sphere_3x_within_60_steps(coarse):
 def test_calibration_errors(coarse):
     net, fns, noisy = coarse
     X = _sphere_targets(10)
-    with pytest.raises(OptionError, match="unknown method"):
-        curvejax.calibrate_normals(noisy, X, method="adam", fn=fns["direct"])
+    with pytest.raises(OptionError, match="unknown optimizer 'adam'; choose one of 'lbfgs', 'bfgs'"):
+        curvejax.calibrate_normals(noisy, X, optimizer="adam", fn=fns["direct"])
     with pytest.raises(OptionError, match="steps"):
         curvejax.calibrate_normals(noisy, X, steps=0, fn=fns["direct"])
     with pytest.raises(OptionError, match="target_points"):

@@ -53,7 +53,7 @@ def test_every_surface_option_has_help_naming_its_choices(option, choices):
 def test_the_parser_choices_and_defaults_are_the_library_ones():
     from curvejax.curvature import CURVATURES
     from curvejax.pipeline import DEFAULTS, LAPLACIANS, METHODS
-    from curvejax.solve import ENERGIES
+    from curvejax.energy import ENERGIES
     from curvejax.solvers import BACKENDS
 
     assert tuple(cli.METHOD_HELP) == METHODS

@@ -8,7 +8,7 @@ import pytest
 import curvejax  # noqa: F401
 from curvejax.curvature import mean_curvature_vectors, scalar_curvature
 from curvejax.operators import laplacian_and_areas, voronoi_areas
-from curvejax.solve import energy_matrices
+from curvejax.energy import energy_matrices
 
 
 def _hvec(V, N, F):
