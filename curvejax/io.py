@@ -442,14 +442,28 @@ def _mesh_format(path) -> str:
 def _atomic_write(path, lines) -> None:
     """Write the strings ``lines`` to ``path`` through a temporary file in the same folder,
     renamed onto ``path`` only once complete; on any error the temporary file is removed."""
+    _atomic(path, lambda f: f.writelines(lines), text=True)
+
+
+def write_npz(path, arrays: dict) -> None:
+    """``numpy.savez`` of ``arrays`` (name -> array) to ``path``, atomically (as
+    :func:`write_mesh`)."""
+    _atomic(path, lambda f: np.savez(f, **arrays), text=False)
+
+
+def _atomic(path, write, text: bool) -> None:
+    """``write(f)`` into a temporary file beside ``path`` (text or binary), renamed onto
+    ``path`` once complete; on any error the temporary file is removed, and an OSError is
+    raised as a FormatError naming ``path``."""
     target = Path(path)
     tmp = target.with_name(f".{target.name}.{secrets.token_hex(6)}.tmp")
     try:
         # os.open with 0o666 lets the umask set the mode, as for any new file (mkstemp: 0o600)
         fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        f = os.fdopen(fd, "w", encoding="utf-8", newline="\n") if text else os.fdopen(fd, "wb")
         try:
-            with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
-                f.writelines(lines)
+            with f:
+                write(f)
                 f.flush()
                 os.fsync(f.fileno())
             os.replace(tmp, target)

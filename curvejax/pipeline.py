@@ -25,7 +25,7 @@ from .geometry import normalize
 from .cycles import Cycles, find_cycles
 from . import require_x64
 from .errors import NetworkError, OptionError, SolveError, SpacingError
-from .io import read_network
+from .io import _mesh_format, read_network, write_mesh, write_npz
 from .network import CurveNetwork
 from .operators import LaplacianPattern, laplacian_and_areas, voronoi_areas
 from .sparse import SparseMap
@@ -353,8 +353,6 @@ class Surface:
         ``.off``: the mesh, and the data in a side file beside it with the suffix ``.npz``
         (``numpy.load``; arrays as in :meth:`vertex_data`). Atomic, as every writer here.
         """
-        from .io import _mesh_format, write_mesh
-
         path = Path(path)
         data = self.vertex_data()
         if _mesh_format(path) == ".ply":
@@ -365,7 +363,7 @@ class Surface:
             return [path]
         side = path.with_suffix(".npz")
         write_mesh(path, self.vertices, self.faces)
-        _save_npz(side, data)
+        write_npz(side, data)
         return [path, side]
 
     def __repr__(self) -> str:
@@ -392,22 +390,6 @@ class Surface:
                 f"method {self.options.get('method', '?')!r} ({opts})\n"
                 f"        {', '.join(figures)}\n        arrays: {arrays})")
 
-
-def _save_npz(path: Path, arrays: dict):
-    """``numpy.savez`` to ``path`` atomically (temporary file beside it, then renamed)."""
-    import os
-    import secrets
-
-    from .errors import FormatError
-
-    tmp = path.with_name(f".{path.name}.{secrets.token_hex(6)}.tmp.npz")
-    try:
-        np.savez(tmp, **arrays)
-        os.replace(tmp, path)
-    except OSError as e:
-        tmp.unlink(missing_ok=True)
-        raise FormatError(f"cannot write the file ({e.strerror}); check that its folder exists "
-                          "and is writable", str(path)) from e
 
 
 def as_network(net) -> CurveNetwork:
