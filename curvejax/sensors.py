@@ -151,17 +151,19 @@ class Sensors:
             if bad.size:
                 raise self._error(f"curve {ci}, sample {bad[0] + 1}: the {what} is not finite; "
                                   "repair or remove the sample", where(bad[0]))
-        for what, X in (("tangent", c.tangents), ("normal", c.normals)):
-            bad = np.flatnonzero(np.linalg.norm(X, axis=1) < 1e-12)
+        lengths = {"tangent": np.linalg.norm(c.tangents, axis=1),
+                   "normal": np.linalg.norm(c.normals, axis=1)}
+        for what, length in lengths.items():  # every zero is an error before any warning
+            bad = np.flatnonzero(length < 1e-12)
             if bad.size:
                 raise self._error(f"curve {ci}, sample {bad[0] + 1}: the {what} is zero; every "
                                   f"sample needs a unit {what}", where(bad[0]))
-        for what, X in (("tangent", c.tangents), ("normal", c.normals)):
-            off = np.abs(np.linalg.norm(X, axis=1) - 1.0)
+        for what, length in lengths.items():
+            off = np.abs(length - 1.0)
             if off.max() > NORMAL_LENGTH_WARN:
                 k = int(off.argmax())
                 warnings.warn(f"{self.source + ': ' if self.source else ''}curve {ci}: {what}s are "
-                              f"not unit (sample {k + 1} has length {np.linalg.norm(X[k]):.6g}); "
+                              f"not unit (sample {k + 1} has length {length[k]:.6g}); "
                               "normalising them", stacklevel=4)
         step = np.diff(c.s)
         bad = np.flatnonzero(step <= 0)
