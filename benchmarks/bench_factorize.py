@@ -27,8 +27,8 @@ import curvejax
 from curvejax import examples
 from curvejax.operators import laplacian_and_areas
 from curvejax.pipeline import Problem
-from curvejax.propagate import biharmonic_matrix, split
-from curvejax.solvers import direct
+from curvejax.propagate import biharmonic_matrix
+from curvejax.solvers import direct, fixed_blocks
 
 
 def _median(f, runs):
@@ -49,7 +49,7 @@ def bench(h: float, runs: int) -> dict:
     disc = curvejax.discretize(examples.sphere(spacing=h))
     problem = Problem.of(disc)
     c = len(problem.X_c)
-    A, B = split(biharmonic_matrix(*_operators(problem, problem.corners)), c)
+    A, B = fixed_blocks(biharmonic_matrix(*_operators(problem, problem.corners)), c)
     b = np.ascontiguousarray(-(B @ problem.X_c))
     row = dict(unknowns=A.shape[0])
     configs = [("cholespy", "cholespy", False)]
@@ -70,7 +70,7 @@ def bench(h: float, runs: int) -> dict:
     # The second matrix, with weights from V*: factorise it, or CG preconditioned by the first.
     first = direct.CholeskyFactor(A)
     V_star = np.vstack([problem.X_c, first.solve(b)])
-    A2, B2 = split(biharmonic_matrix(*_operators(problem, V_star[problem.F])), c)
+    A2, B2 = fixed_blocks(biharmonic_matrix(*_operators(problem, V_star[problem.F])), c)
     b2 = -(B2 @ problem.X_c)
     # (first alive: the second shares its analysis)
     row["second: factor"], _ = _median(lambda: direct.CholeskyFactor(A2) and None, runs)

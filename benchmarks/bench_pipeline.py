@@ -37,7 +37,6 @@ from tqdm import tqdm
 import curvejax
 from curvejax import examples
 from curvejax.pipeline import Problem, build_model, discretize, vertices_from_normals
-from curvejax.solvers import cg_iterations
 
 # the experiments' rule for default output folders (a quick run never replaces committed results)
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "experiments"))
@@ -118,19 +117,19 @@ def _cg_against_direct(net, runs) -> dict:
     problem = Problem.of(discretize(net))
     out = {}
     for backend in ("direct", "cg"):
-        model, keep, _ = build_model(problem, solver=backend, many_solves=True)
+        model, _ = build_model(problem, solver=backend, many_solves=True)
         n0 = jnp.asarray(net.normals)
         # the model is an argument, not a closed-over constant that XLA would fold at compile time
         fn = lambda: vertices_from_normals(model, n0)  # noqa: E731
         fn().block_until_ready()
         out[f"{backend}_fn"], V = _median_time(fn, runs)
         if backend == "cg":
-            es = model.energy
-            b = es.solution.r  # the constant part of the final system's right-hand side
-            x, steps = cg_iterations(es.system, b)
-            _, warm_steps = cg_iterations(es.system, b * 1.01, x)
+            solution = model.energy.solution
+            b = solution.r  # the constant part of the final system's right-hand side
+            x, steps = solution.system.iterations(b)
+            _, warm_steps = solution.system.iterations(b * 1.01, x)
             out.update(cg_iterations=int(steps), cg_warm_iterations=int(warm_steps))
-        del keep
+        model = fn = None  # frees the model's factors before the next solver's
     return out
 
 

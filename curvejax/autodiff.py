@@ -6,7 +6,7 @@ broadcast becomes a reduction (which XLA's CPU backend hands to YNNPACK, slow at
 axis), a sparse product becomes a scatter; and a host callback has no transpose at all. For the
 kernels that the map from normals to vertices spends its time in, the tangent map and its
 transpose are therefore written out (``geometry.normalize``, ``curvature.curvature_targets_on``,
-``solvers.apply_solved``), both as forward computations, and joined by :func:`linear_map`.
+``solvers.DirectProduct.apply``), both as forward computations, and joined by :func:`linear_map`.
 """
 
 from __future__ import annotations

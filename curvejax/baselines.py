@@ -26,16 +26,14 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-import igl
-import jax.numpy as jnp
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from .errors import OptionError, SolveError
-from .operators import laplacian_and_areas
-from .propagate import biharmonic_matrix, split
-from .solvers import default_backend, spd_system, solve
+from .operators import LaplacianPattern, laplacian_and_areas
+from .propagate import biharmonic_matrix
+from .solvers import CG, Direct, fixed_blocks, known_first, min_quad_with_fixed, solver_of
 
 BASELINES = ("biharmonic", "triharmonic", "method4")
 #: Peers that make their own mesh from the network's oriented samples (:func:`poisson`).
@@ -111,11 +109,9 @@ def method4(L: sp.spmatrix, M: np.ndarray, F: np.ndarray, X_c: np.ndarray, b1: n
     M = np.asarray(M, float)
     X_c, b1 = np.asarray(X_c, float), np.asarray(b1, float)
     c, n = len(X_c), L.shape[0]
-    Q_ff, Q_fc = split(biharmonic_matrix(L, M), c)
+    Q_ff, Q_fc = fixed_blocks(biharmonic_matrix(L, M), c)
     C_all = L[:c, c:]
-    border = np.zeros(n, bool)
-    flags = np.asarray(igl.is_border_vertex(np.asarray(F, np.int64)), bool)
-    border[: len(flags)] = flags
+    border = LaplacianPattern.of(F, n).open_boundary()
     rows = np.flatnonzero((np.diff(C_all.indptr) >= MIN_FREE_NEIGHBOURS) & ~border[:c])
     C = C_all[rows]
     d = M[rows, None] * b1[rows] - L[rows][:, :c] @ X_c
@@ -137,12 +133,13 @@ def method4(L: sp.spmatrix, M: np.ndarray, F: np.ndarray, X_c: np.ndarray, b1: n
 
 
 def harmonic(V: np.ndarray, F: np.ndarray, b: np.ndarray, bc: np.ndarray, k: int = 2,
-             solver: str = "auto") -> np.ndarray:
+             solver: str | Direct | CG = "auto") -> np.ndarray:
     """k-harmonic interpolation ``W (n,d)`` of the values ``bc (len(b),d)`` at vertices ``b``.
 
     Minimises ``W^T Q W`` with ``Q = (-1)^k L_s (M^-1 L_s)^(k-1)`` (3D cotangent weights of
-    ``V (n,3)``, ``F (m,3)``, mixed-Voronoi mass ``M``) subject to ``W[b] = bc``: the semantics
-    of libigl's ``igl.harmonic(V, F, b, bc, k)``, for ``k`` = 1, 2, 3.
+    ``V (n,3)``, ``F (m,3)``, mixed-Voronoi mass ``M``) subject to ``W[b] = bc``
+    (``solvers.min_quad_with_fixed``): the semantics of libigl's ``igl.harmonic(V, F, b, bc,
+    k)``, for ``k`` = 1, 2, 3. ``solver`` as for ``curvejax.surface``.
     """
     if k not in (1, 2, 3):
         raise OptionError(f"k must be 1, 2 or 3; got {k}")
@@ -154,13 +151,10 @@ def harmonic(V: np.ndarray, F: np.ndarray, b: np.ndarray, bc: np.ndarray, k: int
     n = len(V)
     if len(b) == 0:
         raise SolveError("harmonic needs at least one constrained vertex in b")
-    free = np.setdiff1d(np.arange(n), b)
+    order, rank = known_first(b, n)
     Q = biharmonic_matrix(*laplacian_and_areas(V[F], F, n), power=k)
-    keep: list = []
-    system = spd_system(Q[free][:, free], default_backend() if solver == "auto" else solver, keep)
-    W = np.empty((n, bc.shape[1]))
-    W[b] = bc
-    W[free] = np.asarray(solve(system, jnp.asarray(-(Q[free][:, b] @ bc))))
+    quadratic = min_quad_with_fixed(Q[order][:, order], len(b), solver_of(solver))
+    W = np.vstack([bc, quadratic.solve(bc)])[rank]
     return W[:, 0] if vector else W
 
 

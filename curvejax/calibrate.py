@@ -245,9 +245,7 @@ class _reporting:
 
     def __enter__(self):
         if self.verbose:
-            from tqdm.auto import tqdm
-
-            self.bar = tqdm(total=self.steps, desc="calibrate_normals", unit="step")
+            self.bar = _progress_bar()(total=self.steps, desc="calibrate_normals", unit="step")
         _LISTENERS.append(self)
         return self
 
@@ -255,6 +253,18 @@ class _reporting:
         _LISTENERS.remove(self)
         if self.bar is not None:
             self.bar.close()
+
+
+def _progress_bar():
+    """tqdm's bar, for ``verbose=True``: tqdm is an optional extra (``curvejax[experiments]``),
+    which the rest of the package does not need."""
+    try:
+        from tqdm.auto import tqdm
+    except ImportError as e:
+        raise OptionError("verbose=True draws a tqdm progress bar, and tqdm is not installed: "
+                          "pip install tqdm (or 'curvejax[experiments]'), or pass callback=f, "
+                          "which gets every step's loss") from e
+    return tqdm
 
 
 @partial(jax.jit, static_argnames=("steps", "optimizer", "report"))
@@ -307,13 +317,16 @@ def calibrate_normals(net: CurveNetwork, target_points, spacing: float | None = 
     for :func:`curvejax.surface`; ``fn`` (from :func:`curvejax.normals_to_vertices` on a
     network with the same points and curves) reuses its factorisations.
 
-    Progress: ``verbose=True`` shows a tqdm bar with the loss; ``callback(step, loss)`` is
-    called after every step taken (``step`` from 1, ``loss`` the ``E`` of ``history[step - 1]``).
-    Either makes the compiled loop call the host once a step.
+    Progress: ``verbose=True`` shows a tqdm bar with the loss (tqdm is the optional extra
+    ``curvejax[experiments]``; without it, an OptionError before any work);
+    ``callback(step, loss)`` is called after every step taken (``step`` from 1, ``loss`` the
+    ``E`` of ``history[step - 1]``). Either makes the compiled loop call the host once a step.
     """
     check_optimizer(optimizer)
     if not (isinstance(steps, (int, np.integer)) and steps >= 1):
         raise OptionError(f"steps must be a positive integer; got {steps!r}")
+    if verbose:
+        _progress_bar()  # a missing tqdm is said before any work
     targets = np.asarray(target_points, dtype=float)
     if targets.ndim != 2 or targets.shape[1] != 3 or len(targets) == 0 or not np.isfinite(targets).all():
         raise OptionError(f"target_points must be a finite, non-empty (T,3) array; got shape {targets.shape}")

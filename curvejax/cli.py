@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import secrets
 import sys
 import warnings
 from pathlib import Path
@@ -199,12 +198,15 @@ def _surface(args):
 def _write_all(outputs):
     """Run each ``(path, write)``, ``write`` writing to a temporary file beside ``path`` (same
     extension), and move them all onto their paths only once every one succeeded: a command that
-    fails leaves no output behind, and the files it would have replaced untouched."""
+    fails leaves no output behind, and the files it would have replaced untouched. (Each write is
+    atomic itself, through ``io._atomic``; this makes the set of them all-or-nothing.)"""
+    from .io import _beside
+
     done = []
     try:
         for path, write in outputs:
             target = Path(path)
-            tmp = target.with_name(f".{target.stem}.{secrets.token_hex(6)}.tmp{target.suffix}")
+            tmp = _beside(target, target.suffix)  # the writers read the format off the suffix
             done.append((tmp, target))
             try:
                 write(tmp)
@@ -232,7 +234,12 @@ def scripts(folder: str) -> dict[str, Path]:
 
 def _run_script(path: Path, argv: list[str]):
     """Run a script as ``__main__`` with ``argv``, as ``python path argv...`` would."""
+    import importlib.util
     import runpy
+
+    if importlib.util.find_spec("tqdm") is None:  # the scripts' progress bars
+        raise OptionError(f"{path.name} needs tqdm, the optional extra of the scripts: "
+                          "pip install -e '.[experiments]'")
 
     saved = sys.argv, list(sys.path)
     sys.argv = [str(path), *argv]

@@ -26,7 +26,8 @@ Setting the gradient to zero on ``U`` (known vertices ``K`` first in the vertex 
     (Q_UU + w' W) V_U = -Q_UK V_K - (G H)_U + w' W V*_U
 
 with ``Q = L M^-1 L`` and ``G = L`` (area) or ``Q = abar L M^-2 L`` and ``G = abar L M^-1``
-(uniform), ``W = diag(l_s)`` on the soft vertices.
+(uniform), ``W = diag(l_s)`` on the soft vertices: ``solvers.min_quad_with_fixed`` of
+``A = Q + w' W`` with the linear term ``c = G H - w' W V*``.
 """
 
 from __future__ import annotations
@@ -40,7 +41,7 @@ import scipy.sparse as sp
 
 from .errors import OptionError
 from .operators import scale_rows, sorted_symmetric
-from .solvers import SolvedProduct, SPDSystem, apply_solved, solved_product, unknown_factors
+from .solvers import FixedQuadratic, SolvedProduct
 
 ENERGIES = ("area", "uniform")
 
@@ -49,15 +50,11 @@ ENERGIES = ("area", "uniform")
 @dataclass(frozen=True)
 class EnergySystem:
     """The final solve: ``solution`` maps the target ``H (n,3)`` to the unknowns
-    ``V_U = (Q_UU + w' W)^-1 (rhs0 - G_U H) (u,3)`` (a :class:`solvers.SolvedProduct` of
-    ``C = -G_U`` and ``r = rhs0 = w' W V*_U - Q_UK V_K``); the first ``k`` vertices are known."""
+    ``V_U = (Q_UU + w' W)^-1 (rhs0 - G_U H) (u,3)``, ``rhs0 = w' W V*_U - Q_UK V_K``
+    (``solvers.FixedQuadratic.solution``); the first ``k`` vertices are known."""
 
     solution: SolvedProduct
     k: int = field(metadata=dict(static=True))
-
-    @property
-    def system(self) -> SPDSystem:
-        return self.solution.system
 
 
 def energy_matrices(L: sp.spmatrix, M: np.ndarray, energy: str, components: np.ndarray | None = None,
@@ -99,34 +96,28 @@ def soft_weights(X_c: np.ndarray, curve_edges: np.ndarray, k: int, soft_weight: 
     return w
 
 
-def energy_system(Q: sp.spmatrix, G: sp.spmatrix, X_c: np.ndarray, k: int, w: np.ndarray | None,
-                  make_system, factors, keep: list, system: SPDSystem | None = None) -> EnergySystem:
-    """Eliminate the first ``k`` vertices (known) from the energy ``Q, G``.
+def soft_matrix(Q: sp.spmatrix, w: np.ndarray | None) -> sp.spmatrix:
+    """``Q + diag(w') (n,n)``: the energy's matrix ``Q (n,n)`` with the soft penalties
+    ``w (c,)`` of the curve vertices (:func:`soft_weights`; None: hard constraints, ``Q``)."""
+    return Q if w is None else Q + sp.diags(np.pad(w, (0, Q.shape[0] - len(w))))
 
-    ``w (c,)``: soft penalties of the curve vertices (None for hard constraints, ``k = c``).
-    ``make_system(A, factors)`` prepares the SciPy matrix ``A`` for solving (see ``solvers``);
-    ``factors = (L, d)`` with ``Q = L diag(d) L`` (the preconditioner of ``cg``; None: Jacobi).
-    ``system``: the prepared system of ``Q_UU`` when the caller has one (hard constraints);
-    ``keep`` as for :func:`solvers.solved_product`.
+
+def energy_system(quadratic: FixedQuadratic, G: sp.spmatrix, X_c: np.ndarray,
+                  w: np.ndarray | None) -> EnergySystem:
+    """The final solve of the energy ``Q, G (n,n)`` (module docstring): ``quadratic`` is
+    :func:`soft_matrix` of ``Q`` and ``w`` prepared with its first ``k`` vertices known
+    (``solvers.min_quad_with_fixed``), at ``X_c[:k]``. ``w (c,)``: the soft penalties of the
+    curve vertices at ``X_c (c,3)``, whose linear term is ``-w' V*`` (None for hard
+    constraints, ``k = c``).
     """
-    Q = sp.csr_matrix(Q)
-    n = Q.shape[0]
-    rhs0 = np.zeros((n - k, 3))
-    if system is None:
-        A = Q[k:, k:]
-        if w is not None:
-            pad = np.zeros(n - k)
-            pad[: len(w) - k] = w[k:]
-            A = A + sp.diags(pad)
-        if factors is not None:
-            factors = unknown_factors(*factors, k)
-        system = make_system(sp.csr_matrix(A), factors)
+    c0 = None
     if w is not None:
-        rhs0[: len(w) - k] = w[k:, None] * X_c[k:]
-    rhs0 -= Q[k:, :k] @ X_c[:k]
-    return EnergySystem(solved_product(system, -sp.csr_matrix(G)[k:], keep, rhs0), k)
+        c0 = np.zeros((G.shape[0], 3))
+        c0[: len(w)] = -(w[:, None] * X_c)
+    k = quadratic.k
+    return EnergySystem(quadratic.solution(G, X_c[:k], c0), k)
 
 
 def solve_positions(es: EnergySystem, X_c: jax.Array, H: jax.Array) -> jax.Array:
     """``V (n,3)`` minimising the energy with target ``H (n,3)`` and curve positions ``X_c``."""
-    return jnp.concatenate([X_c[: es.k], apply_solved(es.solution, H)])
+    return jnp.concatenate([X_c[: es.k], es.solution.apply(H)])

@@ -456,7 +456,7 @@ def _atomic(path, write, text: bool) -> None:
     ``path`` once complete; on any error the temporary file is removed, and an OSError is
     raised as a FormatError naming ``path``."""
     target = Path(path)
-    tmp = target.with_name(f".{target.name}.{secrets.token_hex(6)}.tmp")
+    tmp = _beside(target)
     try:
         # os.open with 0o666 lets the umask set the mode, as for any new file (mkstemp: 0o600)
         fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
@@ -474,6 +474,12 @@ def _atomic(path, write, text: bool) -> None:
         raise FormatError(
             f"cannot write the file ({e.strerror}); check that its folder exists and is writable",
             str(path)) from e
+
+
+def _beside(target: Path, suffix: str = "") -> Path:
+    """A fresh hidden name for a temporary file in the folder of ``target`` (so that the rename
+    onto it stays on one file system), ending in ``suffix``."""
+    return target.with_name(f".{target.name}.{secrets.token_hex(6)}.tmp{suffix}")
 
 
 def write_text(path, text: str) -> None:

@@ -19,6 +19,7 @@ from .align import kabsch
 from .geometry import vertex_normals  # noqa: F401  (also metrics.vertex_normals, as before)
 from .curvature import cotan_mean_curvature_vectors
 from .errors import OptionError
+from .operators import LaplacianPattern
 
 
 def sphere_distance(V: np.ndarray, radius: float = 1.0, center=(0.0, 0.0, 0.0)) -> np.ndarray:
@@ -43,8 +44,8 @@ def summary(d: np.ndarray) -> dict:
 def point_mesh_distance(P: np.ndarray, V: np.ndarray, F: np.ndarray) -> np.ndarray:
     """``d (k,)``: exact distance from each point ``P (k,3)`` to the triangle mesh ``V, F``.
 
-    libigl's AABB tree: an order of magnitude faster than an exact k-d tree search of our own
-    (``benchmarks/results/design_measurements.md``), which is why libigl is a run-time dependency.
+    libigl's AABB tree, faster than an exact k-d tree search of our own (the figures:
+    ``benchmarks/results/design_measurements.md``), which is why libigl is a run-time dependency.
     """
     sq = igl.point_mesh_squared_distance(np.asarray(P, float), np.asarray(V, float),
                                          np.asarray(F, np.int64))[0]
@@ -68,8 +69,7 @@ def mean_curvature(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     hvec = np.asarray(cotan_mean_curvature_vectors(V, F))
     sign = np.where(np.einsum("ij,ij->i", hvec, vertex_normals(V, F)) < 0, -1.0, 1.0)
     H = 0.5 * sign * np.linalg.norm(hvec, axis=1)
-    border = np.asarray(igl.is_border_vertex(F), bool)
-    H[: len(border)][border] = np.nan
+    H[LaplacianPattern.of(F, len(V)).open_boundary()] = np.nan
     return H
 
 

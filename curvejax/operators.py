@@ -80,7 +80,8 @@ class LaplacianPattern:
 
 def _unique_inverse(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``np.unique(key, return_inverse=True)`` for non-negative int64 ``key``: one plain sort of
-    each key packed with its position, several times faster than ``np.unique`` (``benchmarks/results/design_measurements.md``)."""
+    each key packed with its position, faster than ``np.unique``
+    (``benchmarks/results/design_measurements.md``)."""
     bits = max(int(len(key)).bit_length(), 1)
     if int(key.max(initial=0)).bit_length() + bits > 62:
         return np.unique(key, return_inverse=True)
@@ -100,14 +101,14 @@ def _unique_inverse(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _corners(X, order, xp):
-    """``X (m,3,...)`` with its corners in ``order`` (``take``: numpy's fancy indexing is six
-    times slower)."""
+    """``X (m,3,...)`` with its corners in ``order`` (``take``: faster than numpy's fancy
+    indexing, ``benchmarks/results/design_measurements.md``)."""
     return xp.take(X, order, axis=1)
 
 
 def _dot(u, v, xp):
-    """Row-wise dot products over the last axis (einsum: numpy's sum over a short last axis is
-    several times slower)."""
+    """Row-wise dot products over the last axis (einsum: faster than numpy's sum over a short
+    last axis, ``benchmarks/results/design_measurements.md``)."""
     return xp.einsum("...d,...d->...", u, v)
 
 

@@ -29,11 +29,12 @@ from .io import _mesh_format, read_network, write_mesh, write_npz
 from .network import CurveNetwork
 from .operators import LaplacianPattern, laplacian_and_areas, voronoi_areas
 from .sparse import SparseMap
-from .propagate import biharmonic_matrix, propagate, propagate_normals, split
+from .propagate import biharmonic_matrix, propagate, propagate_normals
 from .resample import Resampling, resample, round_up
-from .energy import ENERGIES, EnergySystem, energy_matrices, energy_system, soft_weights, solve_positions
-from .solvers import (BACKENDS, SolvedProduct, default_backend, raised_as_solve_error, residual_check,
-                      solved_product, spd_system, unknown_factors)
+from .energy import (ENERGIES, EnergySystem, energy_matrices, energy_system, soft_matrix, soft_weights,
+                     solve_positions)
+from .solvers import (CG, Direct, SolvedProduct, known_first, min_quad_with_fixed, raised_as_solve_error,
+                      solver_of)
 from .refine import Rounds, largest_move, normal_update, refined, rounds_taken, taken
 from .tessellate import Tessellation, least_spacing, patches_area, tessellate
 
@@ -189,19 +190,19 @@ class Problem:
 
 
 @raised_as_solve_error()
-def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
+def build_model(problem: Problem, method: str = "ours", solver: str | Direct | CG = "auto",
                 soft_weight: float | None = None, laplacian: str = "initial",
                 curvature: str = "signed", energy: str = "area", many_solves: bool = False,
-                initial: np.ndarray | None = None):
-    """Operators, propagation of ``V*``, factorisations and the final system for ``problem``.
+                initial: np.ndarray | None = None) -> tuple[Model, dict]:
+    """Operators, propagation of ``V*``, factorisations and the final system for ``problem``:
+    ``(model, timings)``. The model owns its factors (``solvers``).
 
+    ``solver``: a ``solvers.Direct`` or ``solvers.CG``, or its name (``solvers.solver_of``).
     ``many_solves``: whether the model will be evaluated many times (``normals_to_vertices``),
     which makes faster back-substitution worth a costlier factorisation (``solvers.direct``).
     ``initial (n,3)``: the surface to take the metric, ``N*`` and formula (1) from instead of
     the biharmonic ``V*`` (a refinement round, ``refine.py``; method ``"ours"`` with
     ``laplacian="initial"``, which the caller checks).
-    Returns ``(model, keep, timings)``: ``keep`` holds the host-side factors, which must stay
-    alive while ``model`` is used.
     """
     require_x64()
     _check_option("method", method, METHODS)
@@ -210,12 +211,12 @@ def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
     _check_option("energy", energy, ENERGIES)
     if method != "ours" and soft_weight is not None:
         raise OptionError(f"soft constraints (soft_weight) apply to method 'ours' only, not {method!r}")
-    backend = default_backend() if solver == "auto" else solver
-    _check_option("solver", backend, BACKENDS + ("auto",))
-    keep: list = []
-    make = lambda A, factors: spd_system(A, backend, keep, factors=factors,  # noqa: E731
-                                         many_solves=many_solves)
-    cg = backend == "cg"  # only cg's preconditioner needs the factors (L, d) of Q = L diag(d) L
+    solver = solver_of(solver)
+
+    def fixed(Q, k, factors):
+        # factors = (L, d) with Q = L diag(d) L: CG's multilevel preconditioner
+        return min_quad_with_fixed(Q, k, solver, factors, many_solves)
+
     timings = {}
     c, n = len(problem.X_c), problem.n
     F = jnp.asarray(problem.F)
@@ -226,13 +227,12 @@ def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
     if initial is None:
         L1, M1 = laplacian_and_areas(problem.corners, problem.F, n, pattern)
         Q1 = biharmonic_matrix(L1, M1)
-        Q1_ff, Q1_fc = split(Q1, c)
         clock("operators")
-        sys1 = make(Q1_ff, unknown_factors(L1, 1.0 / M1, c) if cg else None)
+        propagation1 = fixed(Q1, c, (L1, 1.0 / M1))
         clock("factorize")
-        interpolant1 = solved_product(sys1, -Q1_fc, keep)
+        interpolant1 = propagation1.interpolant()
         V_star = propagate(interpolant1, X_c)
-        residual_check(interpolant1, X_c, V_star[c:], "position propagation")
+        interpolant1.check(X_c, V_star[c:], "position propagation")
         clock("propagate")
     else:  # a refinement round (refine.py): the current surface stands for V*
         V_star = jnp.asarray(initial, dtype=jnp.float64)
@@ -240,40 +240,39 @@ def build_model(problem: Problem, method: str = "ours", solver: str = "auto",
     if laplacian == "initial":
         L2, M2 = laplacian_and_areas(np.asarray(V_star)[problem.F], problem.F, n, pattern)
         Q2 = biharmonic_matrix(L2, M2)
-        Q2_ff, Q2_fc = split(Q2, c)
         clock("operators")
-        sys2 = make(Q2_ff, unknown_factors(L2, 1.0 / M2, c) if cg else None)
-        interpolant2 = solved_product(sys2, -Q2_fc, keep)
+        propagation2 = fixed(Q2, c, (L2, 1.0 / M2))
+        interpolant2 = propagation2.interpolant()
         clock("factorize")
     else:
         M2 = np.asarray(voronoi_areas(V_star[F], F, n))
-        L2, Q2, sys2, interpolant2 = L1, Q1, sys1, interpolant1
+        L2, Q2, propagation2, interpolant2 = L1, Q1, propagation1, interpolant1
     A_star = jnp.asarray(M2)
 
     # Each connected component is surfaced as it would be alone: scales are per component.
     components = pattern.components()
-    if method == "ours":
-        Q, G, d = energy_matrices(L2, M2, energy, components, biharmonic=Q2)
-        factors = (L2, d) if cg else None  # Q = L2 diag(d) L2
-        # with area weights the energy's matrix is the propagation matrix Q2, and with hard
-        # constraints so is the final system
-        same = sys2 if energy == "area" and soft_weight is None else None
-    else:
-        # the baselines take the first (planar) weights, like V*, which "biharmonic" then is
-        Q, G = baseline_matrices(method, L1, M1, biharmonic=Q1)
-        factors = (L1, 1.0 / M1) if cg and method == "biharmonic" else None
-        same = sys1 if method in ("biharmonic",) + HOST_BASELINES else None
     if soft_weight is None:
         k, w = c, None
     else:
         k = problem.n_hard
         area = np.bincount(components, np.asarray(A_star))[components[:c]]
         w = soft_weights(problem.X_c, problem.constraint_edges, k, soft_weight, area)
-    es = energy_system(Q, G, problem.X_c, k, w, make, factors, keep, system=same)
+    if method == "ours":
+        Q, G, d = energy_matrices(L2, M2, energy, components, biharmonic=Q2)
+        # with area weights the energy's matrix is the propagation matrix Q2, and with hard
+        # constraints so is the final system
+        same = propagation2 if energy == "area" and w is None else None
+        factors = (L2, d)  # Q = L2 diag(d) L2
+    else:
+        # the baselines take the first (planar) weights, like V*, which "biharmonic" then is
+        Q, G = baseline_matrices(method, L1, M1, biharmonic=Q1)
+        same = propagation1 if method in ("biharmonic",) + HOST_BASELINES else None
+        factors = None
+    es = energy_system(same or fixed(soft_matrix(Q, w), k, factors), G, problem.X_c, w)
     clock("factorize")
     model = Model(SparseMap.of(problem.S), X_c, V_star, A_star, opposite_edges(V_star, F, A_star),
                   jnp.asarray(pattern.open_boundary()), F, interpolant2, es, curvature, method)
-    return model, keep, timings
+    return model, timings
 
 
 def _check_option(name, value, allowed):
@@ -332,7 +331,10 @@ class Surface:
             n_vertices=len(self.vertices), n_faces=len(self.faces), n_constrained=len(self.constrained),
             n_free=self.n_free, spacing=self.spacing, fallback_patches=list(self.fallback),
             timings={k: round(v, 6) for k, v in self.timings.items()},
-            total_seconds=round(sum(self.timings.values()), 6), options=self.options,
+            total_seconds=round(sum(self.timings.values()), 6),
+            # a solver given as an object (solvers.CG(...)) as its repr
+            options={k: v if isinstance(v, (str, int, float, bool, type(None))) else repr(v)
+                     for k, v in self.options.items()},
             refinement_moves=[round(m, 6) for m in self.refinement],
         )
 
@@ -403,8 +405,9 @@ def as_network(net) -> CurveNetwork:
 
 
 def surface(net: CurveNetwork | str | os.PathLike, spacing: float | None = None, method: str = "ours",
-            solver: str = "auto", soft_weight: float | None = None, laplacian: str = "initial",
-            curvature: str = "signed", energy: str = "area", refine: int = 0) -> Surface:
+            solver: str | Direct | CG = "auto", soft_weight: float | None = None,
+            laplacian: str = "initial", curvature: str = "signed", energy: str = "area",
+            refine: int = 0) -> Surface:
     """Surface the curve network ``net`` (the paper's whole pipeline, Section 3.1), or the one
     in the file ``net`` names.
 
@@ -412,7 +415,9 @@ def surface(net: CurveNetwork | str | os.PathLike, spacing: float | None = None,
     ``"ours"`` (energy (2)), or a baseline of Section 4.2 on the same mesh and constraints
     (``baselines.py``): ``"biharmonic"`` (``V*`` itself), ``"triharmonic"``, ``"method4"``
     (equation (4), k = 2); or the peer ``"poisson"``, screened Poisson of the input samples,
-    its own mesh (``baselines.poisson``; pymeshlab). ``solver``: ``"direct"``, ``"cg"`` or ``"auto"``. ``soft_weight``:
+    its own mesh (``baselines.poisson``; pymeshlab). ``solver``: a ``solvers.Direct`` or
+    ``solvers.CG`` (``solver=CG(rtol=1e-10)``), or ``"direct"``, ``"cg"`` or ``"auto"`` for one
+    with its defaults (``solvers.solver_of``). ``soft_weight``:
     None for hard constraints, else the dimensionless weight of Section 4.5's soft constraints
     (see ``energy.py``; ours only). ``laplacian``: cotangent weights of ours from the propagated
     positions ``V*`` (``"initial"``) or the per-patch planar triangulations (``"planar"``, the
@@ -482,9 +487,7 @@ def surface_mesh(V0: np.ndarray, F: np.ndarray, b: np.ndarray, positions: np.nda
     if not np.isfinite(normals).all() or (lengths < 1e-12).any():
         raise OptionError("normals must be finite and non-zero")
     # Constrained vertices first, as the continuous stage expects.
-    order = np.concatenate([b, np.setdiff1d(np.arange(n), b)])
-    rank = np.empty(n, np.int64)
-    rank[order] = np.arange(n)
+    order, rank = known_first(b, n)
     Fp = rank[F]
     edges = np.concatenate([Fp[:, [0, 1]], Fp[:, [1, 2]], Fp[:, [2, 0]]])
     edges = np.unique(np.sort(edges[(edges < len(b)).all(1)], 1), axis=0)
@@ -501,9 +504,9 @@ def _solve(problem: Problem, normals_in: np.ndarray, options: dict):
     ``refine.taken``: the paper's step, then one per round tried, the last refused if
     ``refine.taken`` says so."""
     options, rounds = _refine_option(options)
-    model, keep, timings = build_model(problem, **options)
+    model, timings = build_model(problem, **options)
     V, N_star, V_star, h, timings = _evaluate(model, normals_in, timings, problem)
-    del keep
+    del model  # its factors, before the rounds make theirs
     V, N_star, h, moves = _refine_on_host(problem, normals_in, options, rounds, V_star, V, N_star, h,
                                           timings)
     return V, N_star, V_star, h, timings, moves
@@ -529,9 +532,9 @@ def _refine_on_host(problem: Problem, normals_in, options: dict, rounds: int, V_
     moves = [largest_move(V_star, V, problem.F)] if rounds else []
     for _ in range(rounds):
         t = time.perf_counter()
-        model, keep, _ = build_model(problem, **options, initial=V)
+        model, _ = build_model(problem, **options, initial=V)
         X, N_round, _, h_round, _ = _evaluate(model, normals_in, {}, problem)
-        del keep
+        del model
         X = normal_update(V, X, problem.F)
         moves.append(largest_move(V, X, problem.F))
         timings["refine"] = timings.get("refine", 0.0) + time.perf_counter() - t
@@ -569,7 +572,7 @@ def _refined(model: Model, normals_in: jax.Array, V: jax.Array):
 
 def _check_final(model: Model, H, V):
     es = model.energy
-    residual_check(es.solution, H, V[es.k:], "final")
+    es.solution.check(H, V[es.k:], "final")
     if not np.isfinite(np.asarray(V)).all():
         raise SolveError("the surface has non-finite vertices; the mesh may have degenerate triangles")
 
@@ -578,12 +581,12 @@ class NormalsToVertices:
     """``fn(normals (P,3)) -> vertices (n,3)``: the jit-compiled, differentiable map.
 
     A pure JAX function of the input normals for a fixed network topology (all discrete work
-    and factorisations done once); it holds its model and factors. Attributes: ``model``,
-    ``discretization``, ``options``.
+    and factorisations done once); it holds its model, which owns the factors. Attributes:
+    ``model``, ``discretization``, ``options``.
     """
 
-    def __init__(self, model: Model, keep: list, disc: Discretization, options: dict):
-        self.model, self._keep, self.discretization, self.options = model, keep, disc, options
+    def __init__(self, model: Model, disc: Discretization, options: dict):
+        self.model, self.discretization, self.options = model, disc, options
 
     def __repr__(self) -> str:
         disc = self.discretization
@@ -626,7 +629,7 @@ def normals_to_vertices(net: CurveNetwork, spacing: float | None = None, **optio
                           "(the defaults); use surface() for refine with other options")
     disc = discretize(net, spacing)
     problem = Problem.of(disc)
-    model, keep, _ = build_model(problem, **options, many_solves=True)
+    model, _ = build_model(problem, **options, many_solves=True)
     if rounds:
         # the rounds taken for the network's own normals, then fixed: the map is smooth
         V, N_star, V_star, h, _ = _evaluate(model, net.normals, {}, problem)
@@ -635,7 +638,7 @@ def normals_to_vertices(net: CurveNetwork, spacing: float | None = None, **optio
         if taken_:
             model = replace(model, rounds=Rounds.of(problem.F, LaplacianPattern.of(problem.F, problem.n),
                                                     problem.X_c, taken_, options["curvature"]))
-    return NormalsToVertices(model, keep, disc, {**options, "refine": rounds}), jnp.asarray(net.normals)
+    return NormalsToVertices(model, disc, {**options, "refine": rounds}), jnp.asarray(net.normals)
 
 
 #: The default options of :func:`surface` (and of the CLI), read off its signature.

@@ -7,9 +7,10 @@ positive definite system
 
     Q_ff X_f = -Q_fc X_c,
 
-the paper's row elimination, and also the minimiser of ``sum_v A_v |Delta x_v|^2``. The
-vertex order puts the ``c`` constrained vertices first, so ``X = [X_c; X_f]``, and
-``X_f = Q_ff^-1 (-Q_fc) X_c`` is a :class:`solvers.SolvedProduct`.
+the paper's row elimination, and also the minimiser of ``sum_v A_v |Delta x_v|^2``
+(``solvers.min_quad_with_fixed``). The vertex order puts the ``c`` constrained vertices first,
+so ``X = [X_c; X_f]``, and ``X_f = Q_ff^-1 (-Q_fc) X_c`` is the map
+``FixedQuadratic.interpolant``.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ import scipy.sparse as sp
 
 from .geometry import normalize
 from .operators import scale_rows, sorted_symmetric
-from .solvers import SolvedProduct, apply_solved
+from .solvers import SolvedProduct
 
 
 def biharmonic_matrix(L: sp.spmatrix, M: np.ndarray, power: int = 2) -> sp.csr_matrix:
@@ -37,17 +38,11 @@ def biharmonic_matrix(L: sp.spmatrix, M: np.ndarray, power: int = 2) -> sp.csr_m
     return sorted_symmetric(Q)
 
 
-def split(Q: sp.spmatrix, c: int) -> tuple[sp.csr_matrix, sp.csr_matrix]:
-    """``(Q_ff, Q_fc)`` of ``Q (n,n)`` for constrained vertices ``0..c-1``."""
-    Q = sp.csr_matrix(Q)
-    return Q[c:, c:].tocsr(), Q[c:, :c].tocsr()
-
-
 @jax.jit
 def propagate(interpolant: SolvedProduct, X_c: jax.Array) -> jax.Array:
     """``X (n,d)``: the biharmonic interpolant of the constraint values ``X_c (c,d)``;
     ``interpolant`` the map ``Q_ff^-1 (-Q_fc)``."""
-    return jnp.concatenate([X_c, apply_solved(interpolant, X_c)])
+    return jnp.concatenate([X_c, interpolant.apply(X_c)])
 
 
 def propagate_normals(interpolant: SolvedProduct, N_c: jax.Array) -> jax.Array:

@@ -95,15 +95,15 @@ class MetricSolves:
         self._factors: OrderedDict = OrderedDict()
 
     def factor(self, values: np.ndarray, M: np.ndarray):
-        from .propagate import biharmonic_matrix, split
-        from .solvers.direct import CholeskyFactor
+        from .propagate import biharmonic_matrix
+        from .solvers import Direct, min_quad_with_fixed
 
         key = hashlib.blake2b(values.tobytes() + M.tobytes(), digest_size=16).digest()
         if key in self._factors:
             self._factors.move_to_end(key)
             return self._factors[key]
-        Q_ff, _ = split(biharmonic_matrix(self.pattern.csr(values), M), self.c)
-        factor = self._factors[key] = CholeskyFactor(Q_ff)
+        Q = biharmonic_matrix(self.pattern.csr(values), M)
+        factor = self._factors[key] = min_quad_with_fixed(Q, self.c, Direct()).system.factor
         if len(self._factors) > self.KEEP:
             self._factors.popitem(last=False)
         return factor

@@ -20,10 +20,10 @@ from .operators import LaplacianPattern, laplacian_and_areas
 from .sparse import SparseMap
 from .network import CurveNetwork
 from .pipeline import DEFAULTS, Problem, Surface, normals_to_vertices, propagated_normals, surface
-from .propagate import biharmonic_matrix, propagate, split
+from .propagate import biharmonic_matrix, propagate
 from .jacobians import rotate
 from .sensors import SensorCurve, Sensors, TangentIntegration, integrate
-from .solvers import apply_solved, default_backend, solved_product, spd_system
+from .solvers import min_quad_with_fixed, solver_of
 
 
 class SensorsToVertices:
@@ -65,11 +65,8 @@ class SensorsToVertices:
         c = len(problem.X_c)
         L1, M1 = laplacian_and_areas(problem.corners, problem.F, problem.n,
                                      LaplacianPattern.of(problem.F, problem.n))
-        Q1_ff, Q1_fc = split(biharmonic_matrix(L1, M1), c)
-        backend = default_backend() if options["solver"] == "auto" else options["solver"]
-        self._keep: list = []
-        self._interpolant = solved_product(spd_system(Q1_ff, backend, self._keep, many_solves=True),
-                                           -Q1_fc, self._keep)
+        self._interpolant = min_quad_with_fixed(biharmonic_matrix(L1, M1), c, solver_of(options["solver"]),
+                                                many_solves=True).interpolant()
         self._S = SparseMap.of(disc.resampling.S)
 
     def vertices(self, tangents, normals=None, ds=None) -> jax.Array:
@@ -86,7 +83,7 @@ class SensorsToVertices:
         H = curvature_targets(hvec, N_star, model.curvature, model.rim)
         # hard constraints, area energy: V_U = A^-1 (-Q_UK X_c - G_U H) with A = Q_UU, and the
         # model's solve holds -Q_UK X_c0; the normals' interpolant is A^-1 (-Q_UK) itself
-        V_U = apply_solved(model.energy.solution, H) + apply_solved(model.normals, X_c - model.X_c)
+        V_U = model.energy.solution.apply(H) + model.normals.apply(X_c - model.X_c)
         return jnp.concatenate([X_c, V_U])
 
     __call__ = vertices

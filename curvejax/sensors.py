@@ -57,7 +57,7 @@ from .errors import FormatError, NetworkError, OptionError
 from .geometry import dot, normalize
 from .io import _block, _counts, _numbers, _read_rows, _show
 from .network import NORMAL_LENGTH_WARN, Curve, CurveNetwork, SourceLines
-from .solvers import apply_solved, default_backend, solved_product, spd_system
+from .solvers import CG, Direct, solver_of
 
 RULES = ("auto", "arc", "forward")
 #: below this squared tangent of the half angle, ``tan(a)/a`` takes its Taylor series.
@@ -363,7 +363,7 @@ class TangentIntegration:
     """
 
     def __init__(self, sensors: Sensors, rule: str = "arc", origin=(0.0, 0.0, 0.0),
-                 solver: str = "auto"):
+                 solver: str | Direct | CG = "auto"):
         if rule not in RULES[1:]:
             raise OptionError(f"unknown rule {rule!r}; choose 'arc' or 'forward' (or 'auto' in "
                               "integrate)")
@@ -378,12 +378,10 @@ class TangentIntegration:
         anchors = np.unique(label, return_index=True)[1]
         free = np.setdiff1d(np.arange(P), anchors)
         self.anchors, self.free = anchors, free
-        self._keep: list = []
-        backend = default_backend() if solver == "auto" else solver
-        system = spd_system(Lap[free][:, free], backend, self._keep, many_solves=True)
+        system = solver_of(solver).system(Lap[free][:, free], many_solves=True)
         # the anchors sit at the origin and the Laplacian kills constants, so the free points'
         # right-hand side is B^T W d alone and the origin is added after
-        self._map = solved_product(system, BtW[free], self._keep)
+        self._map = system.product(BtW[free])
         self._edges = jnp.asarray(sensors.edges)
         self._ds = jnp.asarray(sensors.ds)
         self._free = jnp.asarray(free)
@@ -397,7 +395,7 @@ class TangentIntegration:
     def positions(self, tangents, ds=None) -> jax.Array:
         """``X (P,3)`` minimising the weighted chord misfit for ``tangents (M,3)`` (and arc-length
         steps ``ds (E,)``, default the measured ones)."""
-        X_free = apply_solved(self._map, self.chords(tangents, ds))
+        X_free = self._map.apply(self.chords(tangents, ds))
         X = jnp.zeros((self.sensors.n_points, 3), X_free.dtype).at[self._free].set(X_free)
         return X + self.origin
 
@@ -415,7 +413,7 @@ def closure(sensors: Sensors, d: np.ndarray) -> tuple[Closure, ...]:
 
 
 def integrate(sensors: Sensors, rule: str = "auto", origin=(0.0, 0.0, 0.0),
-              solver: str = "auto") -> Integration:
+              solver: str | Direct | CG = "auto") -> Integration:
     """Positions from tangents over the whole network at once (module docstring): an
     :class:`Integration` with ``positions (P,3)``, the fit's residuals and the loop closure.
 

@@ -247,7 +247,7 @@ def _bounded_by(t: np.ndarray, seg: np.ndarray, n: int) -> bool:
     t = t.astype(np.int64)
     head = np.take(t, [1, 2, 0], axis=1)
     key, twin = (t * n + head).ravel(), (head * n + t).ravel()
-    twin.sort()  # membership by binary search: np.isin hashes, ten times slower here
+    twin.sort()  # membership by binary search, faster than np.isin's hashing (design_measurements.md)
     at = np.minimum(np.searchsorted(twin, key), len(twin) - 1)
     boundary = np.sort(key[twin[at] != key])
     return np.array_equal(boundary, np.sort(seg[:, 0].astype(np.int64) * n + seg[:, 1]))

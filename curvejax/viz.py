@@ -7,7 +7,7 @@ painter's-algorithm artefacts that remain (faces of similar depth that overlap) 
 
 Figures are built from :class:`matplotlib.figure.Figure` directly, not through ``pyplot``, so no
 window or global backend state is involved (the PNG is drawn with Agg), and every file is written
-atomically: a temporary file beside the target, then ``os.replace``.
+atomically: a temporary file beside the target, then ``os.replace`` (``io._atomic``).
 
     render(path, V, F, ...)             a shaded mesh, or one coloured by per-vertex/face values
     isophotes(V, F, N, light, bands)    per-face isophote stripes, for ``render(values=...)``
@@ -19,9 +19,6 @@ atomically: a temporary file beside the target, then ``os.replace``.
 from __future__ import annotations
 
 import math
-import os
-import secrets
-from contextlib import suppress
 from pathlib import Path
 
 import numpy as np
@@ -34,6 +31,7 @@ from mpl_toolkits.mplot3d import proj3d
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
 from .errors import OptionError
+from .io import _atomic
 
 __all__ = ["render", "isophotes", "vertex_normals", "render_network", "panel_grid"]
 
@@ -185,19 +183,11 @@ def _axes3d(points, view, size, dpi, title):
 
 
 def _save(fig, path):
-    """Write ``fig`` to ``path`` atomically and return ``path`` as given: draw into a temporary
-    file in the same folder (same suffix, so the same format), then rename it over the target;
-    a failure removes the temporary file and leaves the target as it was."""
-    target = Path(path)
-    # A fresh name that savefig creates itself, so the umask sets its mode (mkstemp: 0o600).
-    tmp = target.with_name(f".{target.name}.{secrets.token_hex(6)}{target.suffix or '.png'}")
-    try:
-        fig.savefig(tmp, dpi=fig.dpi)
-        os.replace(tmp, target)
-    except BaseException:
-        with suppress(OSError):
-            os.remove(tmp)
-        raise
+    """Write ``fig`` to ``path`` atomically (``io._atomic``, as every writer of the package) and
+    return ``path`` as given: the format is the suffix's (PNG without one); a failure leaves the
+    target as it was, and a write the system refuses is a FormatError naming ``path``."""
+    fmt = Path(path).suffix[1:] or "png"
+    _atomic(path, lambda f: fig.savefig(f, dpi=fig.dpi, format=fmt), text=False)
     return path
 
 

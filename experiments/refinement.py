@@ -65,10 +65,10 @@ def rounds(name, net, distance) -> list[dict]:
     F, n = problem.F, problem.n
     rows = []
     for update in ("full", "normal"):
-        model, keep, _ = build_model(problem)
+        model, _ = build_model(problem)
         V = _evaluate(model, net.normals, {}, problem)[0]
         for k in range(1, ROUNDS + 1):
-            model, keep, _ = build_model(problem, initial=V)
+            model, _ = build_model(problem, initial=V)
             X = _evaluate(model, net.normals, {}, problem)[0]
             if update == "normal":
                 X = normal_update(V, X, F)

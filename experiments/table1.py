@@ -28,7 +28,8 @@ import curvejax
 from curvejax import examples, metrics
 from curvejax.baselines import MIN_FREE_NEIGHBOURS
 from curvejax.operators import laplacian_and_areas
-from curvejax.propagate import biharmonic_matrix, split
+from curvejax.propagate import biharmonic_matrix
+from curvejax.solvers import fixed_blocks
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # for _experiment, also under runpy
 from _experiment import arguments, write_csv  # noqa: E402
@@ -131,7 +132,7 @@ def _biharmonic_variants(shape: str, net, s: curvejax.Surface) -> list[dict]:
     L, M = laplacian_and_areas(tess.uv, F, n)
 
     def solve_spd(Q):
-        Q_ff, Q_fc = split(Q, c)
+        Q_ff, Q_fc = fixed_blocks(Q, c)
         return np.vstack([X_c, spla.splu(Q_ff.tocsc()).solve(-(Q_fc @ X_c))])
 
     # each patch alone: the curves are the boundaries of independent biharmonic patches

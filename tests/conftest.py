@@ -1,12 +1,7 @@
 """Shared test fixtures: the shared data folder (``/work/shared`` beside the repository)."""
 
-from pathlib import Path
-
 import pytest
-
-#: The folder shared between the project's checkouts: the paper and its data (lilium).
-SHARED = Path(__file__).resolve().parents[1] / ".." / "shared"
-LILIUM = SHARED / "data" / "lilium" / "lilium.net"
+from helpers import LILIUM, SHARED
 
 
 @pytest.fixture

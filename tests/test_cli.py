@@ -83,6 +83,16 @@ def test_bench_passes_its_options_on(monkeypatch):
     assert e.value.code == 2
 
 
+def test_scripts_without_tqdm_say_what_to_install(monkeypatch, capsys):
+    """tqdm, which the scripts' progress bars need, is the optional extra ``experiments``:
+    without it ``reproduce`` is one error line (status 2) naming it, before the script runs."""
+    monkeypatch.setitem(sys.modules, "tqdm", None)  # find_spec("tqdm") is then None
+    assert main(["reproduce", "table1", "--quick", "--out", "x"]) == 2
+    assert capsys.readouterr().err.strip().splitlines() == [
+        "== reproduce table1",
+        "error: table1.py needs tqdm, the optional extra of the scripts: pip install -e '.[experiments]'"]
+
+
 def _script_module(folder: str, name: str):
     """``folder/name.py`` of the repository as a module (its folder on the path, as scripts have it)."""
     import importlib.util

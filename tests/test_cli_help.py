@@ -54,10 +54,10 @@ def test_the_parser_choices_and_defaults_are_the_library_ones():
     from curvejax.curvature import CURVATURES
     from curvejax.pipeline import DEFAULTS, LAPLACIANS, METHODS
     from curvejax.energy import ENERGIES
-    from curvejax.solvers import BACKENDS
+    from curvejax.solvers import SOLVER_NAMES
 
     assert tuple(cli.METHOD_HELP) == METHODS
-    assert set(cli.SOLVER_HELP) == {"auto", *BACKENDS}
+    assert tuple(cli.SOLVER_HELP) == SOLVER_NAMES
     assert tuple(cli.LAPLACIAN_HELP) == LAPLACIANS
     assert tuple(cli.CURVATURE_HELP) == CURVATURES
     assert tuple(cli.ENERGY_HELP) == ENERGIES

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from helpers import bridged_squares, circle_net, lens
 
 from curvejax import examples as ex
 from curvejax.cycles import find_cycles
@@ -134,13 +135,6 @@ def test_perturbed_normals_trace_the_same_cycles():
 # -- a lone boundary circle: one node, one segment -----------------------------------------
 
 
-def circle_net(boundary, k=40, normal_sign=1.0):
-    t = 2 * np.pi * np.arange(k) / k
-    P = np.stack([np.cos(t), np.sin(t), 0 * t], 1)
-    N = np.tile([0.0, 0.0, normal_sign], (k, 1))
-    return CurveNetwork(P, N, [Curve(np.r_[np.arange(k), 0], boundary=boundary)])
-
-
 @pytest.mark.parametrize("normal_sign", [1.0, -1.0])
 def test_lone_boundary_circle_is_one_disc(normal_sign):
     rs, cyc = traced(circle_net(True, normal_sign=normal_sign), 0.1)
@@ -179,45 +173,12 @@ def test_interior_curve_tagged_boundary_is_reported(lilium, curve):
         traced(tagged, 0.1)
 
 
-def bridged_squares() -> CurveNetwork:
-    """Two boundary squares joined by a straight curve (curve 2): that curve is not between two
-    patches."""
-    def square(x0, k0):
-        s = np.linspace(0, 1, 5)[:-1]
-        P = np.concatenate([np.stack([s, 0 * s], 1), np.stack([1 + 0 * s, s], 1),
-                            np.stack([1 - s, 1 + 0 * s], 1), np.stack([0 * s, 1 - s], 1)])
-        P = np.c_[P[:, 0] + x0, P[:, 1], 0 * P[:, 0]]
-        return P, Curve(np.r_[np.arange(16), 0] + k0, boundary=True)
-
-    Pa, a = square(0.0, 0)
-    Pb, b = square(2.0, 16)
-    bridge = np.array([[1.25, 0.5, 0], [1.5, 0.5, 0], [1.75, 0.5, 0]])
-    P = np.concatenate([Pa, Pb, bridge])
-    N = np.tile([0.0, 0.0, 1.0], (len(P), 1))
-    # Point 6 is (1, 0.5) on square a, point 16 + 14 is (2, 0.5) on square b.
-    return CurveNetwork(P, N, [a, b, Curve([6, 32, 33, 34, 30])])
-
-
 def test_bridge_between_two_loops_has_the_same_patch_on_both_sides():
     with pytest.raises(NetworkError, match=r"a segment of curve 2 .* has the same patch on both sides"):
         traced(bridged_squares(), 0.1)
 
 
 # -- ambiguous nodes -----------------------------------------------------------------------
-
-
-def lens(tilt_deg, k=20):
-    """Nodes A = 0 and B = (1,1,0) joined by the quarter circle ``y = 1 - sqrt(1 - x^2)``
-    (tangent +x at A) and by the parabola ``y = x^2 + tan(tilt) x (1 - x)``, which leaves A
-    ``tilt_deg`` degrees above +x and lies above the circle between A and B (a simple lens)."""
-    t = np.linspace(0, np.pi / 2, k)
-    arc = np.stack([np.sin(t), 1 - np.cos(t), 0 * t], 1)
-    x = np.linspace(0, 1, k)
-    par = np.stack([x, x**2 + np.tan(np.deg2rad(tilt_deg)) * x * (1 - x), 0 * x], 1)
-    P = np.concatenate([arc, par[1:-1]])
-    ia = np.arange(k)
-    ib = np.r_[0, np.arange(k, len(P)), k - 1]
-    return CurveNetwork(P, np.tile([0.0, 0.0, 1.0], (len(P), 1)), [Curve(ia), Curve(ib)])
 
 
 @pytest.mark.parametrize("tilt", [0.0, 0.2])

@@ -1,12 +1,12 @@
 """Every failure mode through the command line: status 2, one line ``error: ...`` that says what
 and where, no traceback, and no output file.
 
-Each row of ``FAILURES`` is one broken input (the malformed files are test_io's); the same input
-through the API raises the listed :mod:`curvejax.errors` class. CG that does not converge is
-reached through the command line by a real case that takes 20 s (marked slow; the default run
-has tests/test_solvers.py::test_cg_not_converged_raises at the API level). A system without
-constraints cannot be reached from the command line (every network constrains its curve
-vertices) and is tested through surface_mesh."""
+Each row of ``FAILURES`` is one broken input (the malformed files are helpers.py's, which
+test_io reads too); the same input through the API raises the listed :mod:`curvejax.errors`
+class. CG that does not converge is reached through the command line by a real case that takes
+20 s (marked slow; the default run has tests/test_solvers.py::test_cg_not_converged_raises at
+the API level). A system without constraints cannot be reached from the command line (every
+network constrains its curve vertices) and is tested through surface_mesh."""
 
 import re
 import warnings
@@ -15,9 +15,7 @@ from typing import Callable
 
 import numpy as np
 import pytest
-from test_cycles import bridged_squares, circle_net, lens
-from test_io import MALFORMED, edit
-from test_tessellate import band_with_close_nodes
+from helpers import MALFORMED, band_with_close_nodes, bridged_squares, circle_net, edit, lens
 
 import curvejax
 from curvejax import examples

@@ -4,31 +4,15 @@ import os
 
 import numpy as np
 import pytest
+from helpers import LINES, MALFORMED, VALID, edit
 
 import curvejax.io as cio
 from curvejax.errors import FormatError, NetworkError, OptionError
 from curvejax.io import read_mesh, read_net, write_mesh, write_net
 from curvejax.network import Curve, CurveNetwork
 
-# The `shared` fixture (the shared data folder) lives in conftest.py.
-
-
-# A square loop tagged as boundary, split by an open diagonal 0-4-2 that ends on its nodes.
-# Line numbers matter below: 1 count, 2-6 points, 7 curve count, 8-9 curve 0, 10-11 curve 1.
-VALID = """\
-5
- 0 0 0  0 0 1
- 1 0 0  0 0 1
- 1 1 0  0 0 1
- 0 1 0  0 0 1
- 0.5 0.5 0.25  0 0 1
-2
-1
- 0 1 2 3 0
-0
- 0 4 2
-"""
-LINES = VALID.splitlines()
+# The `shared` fixture (the shared data folder) lives in conftest.py; VALID (a small network
+# whose line numbers the tests name), edit and MALFORMED in helpers.py (test_failures uses them).
 
 
 def small_net(rng_seed=0) -> CurveNetwork:
@@ -111,49 +95,6 @@ def test_tolerated_variants_read_the_same(tmp_path, text):
 
 
 # -- malformed files -------------------------------------------------------------------------
-
-
-def edit(line_no, new):
-    """VALID with 1-based line ``line_no`` replaced by ``new`` (a string, or None to delete it)."""
-    lines = list(LINES)
-    if new is None:
-        del lines[line_no - 1]
-    else:
-        lines[line_no - 1] = new
-    return "\n".join(lines) + "\n"
-
-
-MALFORMED = [
-    # (id, file content, line the error names, phrase the message holds)
-    ("empty", "", 1, "empty"),
-    ("only-blanks", "\n   \n\t\n", 1, "empty"),
-    ("nul-bytes", edit(3, "\0\1\2").encode(), 3, "not a text file"),
-    ("not-utf8", edit(4, " 1 1 0 \xff 0 1").encode("latin-1"), 4, "not UTF-8"),
-    ("non-numeric", edit(3, " 1 0 zero  0 0 1"), 3, "'zero' (field 3) is not a number"),
-    ("five-numbers", edit(4, " 1 1 0  0 0"), 4, "but this one has 5"),
-    ("seven-numbers", edit(4, LINES[3] + " 7"), 4, "but this one has 7"),
-    ("count-word", edit(1, "five"), 1, "number of points must be one non-negative integer"),
-    ("count-negative", edit(1, "-5"), 1, "non-negative integer, found '-5'"),
-    ("count-float", edit(1, "5.0"), 1, "non-negative integer, found '5.0'"),
-    ("count-two-numbers", edit(1, "5 6"), 1, "non-negative integer"),
-    ("count-too-large", edit(1, "7"), 7, "found only 5 point rows where line 1 announces 7"),
-    ("count-too-small", edit(1, "4"), 6, "more point rows than the 4 announced on line 1"),
-    ("ends-in-points", "\n".join(LINES[:4]), 4, "ends after 3 of the 5 point rows"),
-    ("no-curve-count", "\n".join(LINES[:6]), 6, "number of curves is missing"),
-    ("curve-count-word", edit(7, "two"), 7, "number of curves must be one non-negative integer"),
-    ("flag-2", edit(8, "2"), 8, "boundary flag of curve 0 must be 0 or 1, found '2'"),
-    ("flag-word", edit(10, "yes"), 10, "boundary flag of curve 1 must be 0 or 1"),
-    ("index-float", edit(11, " 0 4.5 2"), 11, "'4.5' (field 2) is not a point index"),
-    ("index-word", edit(9, " 0 1 x 3 0"), 9, "'x' (field 3) is not a point index"),
-    ("index-overflow", edit(11, " 0 99999999999999999999 2"), 11, "is not a point index"),
-    ("ends-in-curve", "\n".join(LINES[:10]), 10, "ends after 1 of the 2 curves"),
-    ("ends-after-curve", "\n".join(LINES[:9]), 9, "ends after 1 of the 2 curves"),
-    ("curve-count-large", edit(7, "3"), 11, "ends after 2 of the 3 curves announced on line 7"),
-    ("trailing", VALID + "0\n 1 3\n", 12, "unexpected data from line 12 on"),
-    ("trailing-after-blanks", VALID + "\n\n junk\n", 14, "unexpected data from line 14 on"),
-    ("blank-lines-count", "\n\n" + edit(3, " 1 0 zero  0 0 1"), 5, "'zero'"),
-    ("crlf-count", edit(6, " 0.5 0.5").replace("\n", "\r\n"), 6, "but this one has 2"),
-]
 
 
 @pytest.mark.parametrize("content, line, phrase", [m[1:] for m in MALFORMED],

@@ -74,3 +74,22 @@ def test_pattern_finds_the_open_boundary_and_the_components():
     np.testing.assert_array_equal(pattern.open_boundary(), np.concatenate([rim, rim]))
     labels = pattern.components()
     assert len(set(labels[:n])) == len(set(labels[n:])) == 1 and labels[0] != labels[n]
+
+
+@pytest.mark.parametrize("F, n", [
+    ([[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]], 4),  # closed: no boundary
+    ([[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2], [0, 1, 4]], 5),  # a fin: edge 0-1 has 3 faces
+    ([[0, 1, 2], [1, 0, 3], [0, 1, 4]], 5),  # three faces on one edge, nothing else
+    ([[0, 1, 2], [0, 3, 4]], 5),  # a bowtie: vertex 0 is non-manifold
+    ([[0, 2, 3], [2, 4, 3]], 7),  # vertices 1, 5 and 6 unreferenced
+    ([[0, 1, 2], [0, 2, 1]], 3),  # the same face twice, flipped
+])
+def test_open_boundary_is_libigls_border(F, n):
+    """open_boundary, which metrics and baselines.method4 use, flags what igl.is_border_vertex
+    flags, on non-manifold meshes and with unreferenced vertices too (igl's list stops at the
+    largest index used; the pattern's has all ``n``)."""
+    F = np.array(F, np.int64)
+    border = np.zeros(n, bool)
+    flags = np.asarray(igl.is_border_vertex(F), bool)
+    border[: len(flags)] = flags
+    np.testing.assert_array_equal(LaplacianPattern.of(F, n).open_boundary(), border)

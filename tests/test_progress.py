@@ -31,3 +31,16 @@ def test_callback_and_bar_report_every_step_with_its_loss(problem, capsys):
     np.testing.assert_array_equal(quiet.history, r.history)
     np.testing.assert_array_equal(quiet.normals, r.normals)
     assert capsys.readouterr().err == ""
+
+
+def test_verbose_without_tqdm_says_what_to_install(problem, monkeypatch):
+    """tqdm is an optional extra (``curvejax[experiments]``): without it, verbose=True is an
+    OptionError that names it, raised before any work."""
+    import sys
+
+    from curvejax.errors import OptionError
+
+    net, targets, fn = problem
+    monkeypatch.setitem(sys.modules, "tqdm.auto", None)  # import tqdm.auto raises ImportError
+    with pytest.raises(OptionError, match=r"tqdm is not installed: pip install tqdm"):
+        curvejax.calibrate_normals(net, targets, steps=1, fn=fn, verbose=True)

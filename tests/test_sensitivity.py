@@ -70,7 +70,7 @@ def test_a_gradient_transposes_each_solve_once(coarse):
 
 
 def test_cg_gradient_agrees_with_the_direct_solvers(coarse):
-    """Reverse mode through CG, whose transposed solves stop at ``CG_ADJOINT_TOL`` (looser than
+    """Reverse mode through CG, whose transposed solves stop at ``CG.adjoint_rtol`` (looser than
     the forward solves'), against the direct solver's gradient."""
     net, fns = coarse
     n0 = jnp.asarray(examples.perturb_normals(net, 15.0, seed=1).normals)

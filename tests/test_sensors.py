@@ -14,7 +14,7 @@ from curvejax.io import read_net, read_network
 from curvejax.sensor_fit import SensorsToVertices, correct_sensors
 from curvejax.sensors import SensorCurve, Sensors, integrate, read_sensors, write_rawnet
 
-from conftest import SHARED
+from helpers import SHARED
 
 RAWNET = SHARED / "data" / "lilium" / "lilium.rawnet"
 

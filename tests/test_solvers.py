@@ -11,8 +11,10 @@ import curvejax  # noqa: F401
 from curvejax.errors import SolveError
 from curvejax.operators import laplacian_and_areas
 from curvejax.sparse import to_scipy
-from curvejax.propagate import biharmonic_matrix, split
-from curvejax.solvers import check_converged, raised_as_solve_error, solve, spd_system
+from curvejax.propagate import biharmonic_matrix
+from curvejax.solvers import CG, Direct, fixed_blocks, raised_as_solve_error, solver_of
+
+SOLVERS = {"direct": Direct(), "cg": CG()}
 
 
 @pytest.fixture(scope="module")
@@ -20,59 +22,55 @@ def biharmonic_block():
     V, F = gp.icosphere(3)
     n = len(V)
     L, M = laplacian_and_areas(V[F], F, n)
-    A, _ = split(biharmonic_matrix(L, M), 40)
+    A, _ = fixed_blocks(biharmonic_matrix(L, M), 40)
     return A
 
 
 def test_direct_and_cg_agree(biharmonic_block):
-    keep = []
-    direct, cg = (spd_system(biharmonic_block, b, keep) for b in ("direct", "cg"))
+    direct, cg = (SOLVERS[b].system(biharmonic_block) for b in ("direct", "cg"))
     b = jnp.asarray(np.random.default_rng(0).standard_normal((biharmonic_block.shape[0], 3)))
-    x1, x2 = solve(direct, b), solve(cg, b)
+    x1, x2 = direct.solve(b), cg.solve(b)
     assert np.abs(biharmonic_block @ np.asarray(x1) - b).max() < 1e-9 * np.abs(b).max()
     assert jnp.linalg.norm(x1 - x2) <= 1e-8 * jnp.linalg.norm(x1)
 
 
 @pytest.mark.parametrize("backend", ["direct", "cg"])
 def test_gradient_is_one_more_solve(biharmonic_block, backend):
-    keep = []
-    s = spd_system(biharmonic_block, backend, keep)
+    s = SOLVERS[backend].system(biharmonic_block)
     rng = np.random.default_rng(1)
     u = biharmonic_block.shape[0]
     w = jnp.asarray(rng.standard_normal((u, 3)))
     b = jnp.asarray(rng.standard_normal((u, 3)))
-    g = jax.grad(lambda b: jnp.sum(w * solve(s, b)))(b)
+    g = jax.grad(lambda b: jnp.sum(w * s.solve(b)))(b)
     # d/db <w, A^-1 b> = A^-T w = A^-1 w
     expected = np.linalg.solve(biharmonic_block.toarray(), np.asarray(w))
     assert np.abs(g - expected).max() <= 1e-8 * np.abs(expected).max()
-    jf = jax.jit(jax.jvp, static_argnums=0)(lambda b: solve(s, b), (b,), (w,))[1]
+    jf = jax.jit(jax.jvp, static_argnums=0)(lambda b: s.solve(b), (b,), (w,))[1]
     assert np.abs(jf - expected).max() <= 1e-8 * np.abs(expected).max()
 
 
 @pytest.mark.parametrize("backend", ["direct", "cg"])
 def test_vmap_matches_loop(biharmonic_block, backend):
-    keep = []
-    s = spd_system(biharmonic_block, backend, keep)
+    s = SOLVERS[backend].system(biharmonic_block)
     B = jnp.asarray(np.random.default_rng(2).standard_normal((4, biharmonic_block.shape[0], 3)))
-    batched = jax.jit(jax.vmap(lambda b: solve(s, b)))(B)
-    loop = jnp.stack([solve(s, b) for b in B])
+    batched = jax.jit(jax.vmap(lambda b: s.solve(b)))(B)
+    loop = jnp.stack([s.solve(b) for b in B])
     assert jnp.abs(batched - loop).max() <= 1e-9 * jnp.abs(loop).max()
 
 
 def test_cg_not_converged_raises(biharmonic_block):
     """An unconverged CG solve raises where it runs (inside the compiled program), as the one-line
     SolveError under :func:`raised_as_solve_error`; the host-side check reports the residual."""
-    keep = []
-    s = spd_system(biharmonic_block, "cg", keep, max_steps=5)
+    s = CG(max_steps=5).system(biharmonic_block)
     b = jnp.ones((biharmonic_block.shape[0], 3))
     with pytest.raises(jax.errors.JaxRuntimeError, match="did not converge.*limit of 5 iterations"):
-        solve(s, b).block_until_ready()
+        s.solve(b).block_until_ready()
     with pytest.raises(SolveError, match="^the CG solve did not converge.*limit of 5 iterations.*"
                                          "solver='direct'"), raised_as_solve_error():
-        solve(s, b).block_until_ready()
+        s.solve(b).block_until_ready()
     # the host-side check after the fact (surface() runs it too): a solution far off
     with pytest.raises(SolveError, match="did not converge \\(relative residual 1\\).*5 iterations"):
-        check_converged(s, jnp.zeros_like(b), b, "test")
+        s.check(jnp.zeros_like(b), b, "test")
 
 
 def _with_cg_limit(model, max_steps):
@@ -170,32 +168,119 @@ def test_pardiso_rejects_an_indefinite_matrix(biharmonic_block):
         direct.CholeskyFactor(-sp.csr_matrix(biharmonic_block))
 
 
+def test_solver_names_map_to_solvers():
+    """The names the options and the CLI take stand for solvers with their defaults; a solver
+    object passes as itself; anything else is an OptionError that lists the names."""
+    from curvejax.errors import OptionError
+
+    assert solver_of("auto") == (Direct() if jax.default_backend() == "cpu" else CG())
+    assert solver_of("direct") == Direct() and solver_of("cg") == CG()
+    tight = CG(rtol=1e-10, max_steps=50)
+    assert solver_of(tight) is tight
+    with pytest.raises(OptionError, match="unknown solver 'lu'; choose one of 'auto', 'direct', 'cg'"):
+        solver_of("lu")
+    with pytest.raises(OptionError, match="unknown factorizer 'umfpack'"):
+        Direct(factorizer="umfpack")
+
+
+def test_cg_tolerances_and_limit(biharmonic_block):
+    """``rtol`` sets where CG stops (a looser one stops sooner, further from the solution);
+    ``max_steps`` overrides the default limit; ``adjoint_rtol`` is the reverse pass's."""
+    b = jnp.asarray(np.random.default_rng(13).standard_normal((biharmonic_block.shape[0], 3)))
+    x = Direct().system(biharmonic_block).solve(b)
+    tight, loose = CG().system(biharmonic_block), CG(rtol=1e-4, atol=1e-4).system(biharmonic_block)
+    (xt, nt), (xl, nl) = tight.iterations(b), loose.iterations(b)
+    assert int(nl) < int(nt)
+    assert jnp.abs(xt - x).max() < 1e-3 * jnp.abs(xl - x).max()
+    assert CG(max_steps=7).system(biharmonic_block).max_steps == 7
+    w = jnp.asarray(np.random.default_rng(14).standard_normal(b.shape))
+    grads = [jax.grad(lambda b: jnp.sum(w * CG(adjoint_rtol=a).system(biharmonic_block).solve(b)))(b)  # noqa: B023
+             for a in (1e-12, 1e-3)]
+    expected = np.linalg.solve(biharmonic_block.toarray(), np.asarray(w))
+    errors = [np.abs(g - expected).max() / np.abs(expected).max() for g in grads]
+    assert errors[0] < 1e-9 < errors[1]
+
+
+def test_direct_systems_and_products_own_their_factors(biharmonic_block):
+    """A factor lives while a system or product made from it does, and is freed with the last
+    of them; JAX's copies of the pytrees carry the handle only."""
+    import gc
+    import weakref
+
+    from curvejax.solvers import direct
+
+    s = Direct().system(biharmonic_block)
+    factor = weakref.ref(s.factor)
+    p = s.product(sp.identity(biharmonic_block.shape[0], format="csr"))
+    copy = jax.tree.map(lambda x: x, s)
+    assert copy.factor is None and int(copy.handle) == int(s.handle)
+    handle = int(s.handle)
+    del s
+    gc.collect()
+    assert factor() is not None  # the product holds it
+    b = jnp.ones((biharmonic_block.shape[0], 3))
+    np.testing.assert_allclose(copy.solve(b), p.apply(b), rtol=1e-12)
+    del p
+    gc.collect()
+    assert factor() is None
+    with pytest.raises(SolveError, match="factor was freed"):
+        direct.registered(handle)
+
+
+def test_min_quad_with_fixed_against_dense_algebra():
+    """The three maps of the fixed-value quadratic ``1/2 x^T A x + x^T c``, ``x[known] = y``
+    (known rows anywhere, ordered first by ``known_first``), against the dense KKT-free answer
+    ``x_U = A_UU^-1 (-c_U - A_UK y)``."""
+    from curvejax.solvers import known_first, min_quad_with_fixed
+
+    rng = np.random.default_rng(15)
+    n, d = 40, 2
+    R = sp.random(n, n, 0.1, random_state=3)
+    A = sp.csr_matrix(R @ R.T + sp.identity(n))
+    known = np.array([7, 3, 31, 12])
+    order, rank = known_first(known, n)
+    assert np.array_equal(order[:4], known) and np.array_equal(order[rank], np.arange(n))
+    Ap = A[order][:, order]
+    k, U = len(known), order[4:]
+    y, z = rng.standard_normal((k, d)), rng.standard_normal((n, d))
+    G, c0 = sp.csr_matrix(sp.random(n, n, 0.2, random_state=4)), rng.standard_normal((n, d))
+    Ad = A.toarray()
+    dense = lambda c: np.linalg.solve(Ad[np.ix_(U, U)], -c[U] - Ad[np.ix_(U, known)] @ y)  # noqa: E731
+    for solver in (Direct(), CG()):
+        quadratic = min_quad_with_fixed(Ap, k, solver)
+        np.testing.assert_allclose(quadratic.solve(y), dense(np.zeros((n, d))), rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(quadratic.interpolant().apply(jnp.asarray(y)),
+                                   dense(np.zeros((n, d))), rtol=1e-9, atol=1e-12)
+        # c = c0 + G z in the original order is c[order] = c0[order] + G[order] z
+        got = quadratic.solution(G[order], y, c0[order]).apply(jnp.asarray(z))
+        np.testing.assert_allclose(got, dense(c0 + G @ z), rtol=1e-9, atol=1e-12)
+
+
 def test_multigrid_preconditioner_cuts_cg_iterations():
     from curvejax import examples
     from curvejax.pipeline import Problem, build_model
-    from curvejax.solvers import cg_iterations
 
     net = examples.sphere(spacing=0.08)
-    model, keep, _ = build_model(Problem.of(curvejax.discretize(net)), solver="cg")
-    mg = model.energy.system  # the multilevel preconditioner, A = L M^-1 L
-    jacobi = spd_system(to_scipy(mg.A), "cg", keep)
+    model, _ = build_model(Problem.of(curvejax.discretize(net)), solver="cg")
+    mg = model.energy.solution.system  # the multilevel preconditioner, A = L M^-1 L
+    jacobi = CG().system(to_scipy(mg.A))
     b = jnp.asarray(np.random.default_rng(6).standard_normal((mg.A.shape[0], 3)))
-    xj, nj = cg_iterations(jacobi, b)
-    xm, nm = cg_iterations(mg, b)
+    xj, nj = jacobi.iterations(b)
+    xm, nm = mg.iterations(b)
     # measured on these 1580 unknowns: 627 (Jacobi) against 71 iterations (multilevel); warm 56
     assert int(nm) * 8 < int(nj)
     assert jnp.linalg.norm(xm - xj) <= 1e-8 * jnp.linalg.norm(xj)
     # a warm start from the solution of a nearby right-hand side needs fewer
-    _, warm = cg_iterations(mg, 1.001 * b, xm)
+    _, warm = mg.iterations(1.001 * b, xm)
     assert int(warm) < int(nm)
 
 
 def test_direct_matvec_is_the_factored_matrix(biharmonic_block):
     from curvejax.solvers import direct
 
-    keep = []
-    s = spd_system(biharmonic_block, "direct", keep)
-    assert s.A is None  # the direct back end keeps its matrix on the host
+    s = Direct().system(biharmonic_block)
+    leaves = jax.tree.leaves(s)  # the direct solver keeps its matrix on the host
+    assert len(leaves) == 1 and leaves[0] is s.handle
     B = np.random.default_rng(10).standard_normal((2, biharmonic_block.shape[0], 3))
     out = jax.vmap(lambda b: direct.direct_matvec(s.handle, b))(jnp.asarray(B))
     np.testing.assert_allclose(out, np.stack([biharmonic_block @ b for b in B]), rtol=1e-13, atol=1e-9)
@@ -205,7 +290,7 @@ def test_direct_matvec_is_the_factored_matrix(biharmonic_block):
 def biharmonic_split():
     V, F = gp.icosphere(3)
     L, M = laplacian_and_areas(V[F], F, len(V))
-    return split(biharmonic_matrix(L, M), 40)  # A (u,u), B (u,40)
+    return fixed_blocks(biharmonic_matrix(L, M), 40)  # A (u,u), B (u,40)
 
 
 @pytest.fixture
@@ -246,28 +331,25 @@ def test_solved_product_both_ways_and_batched(biharmonic_split, backend, request
     """``A^-1 (r + C x)`` and its derivatives against dense algebra: forward (value, JVP),
     reverse (``C^T A^-1 w``), vmap, and the constant ``r`` kept out of the derivative; the direct
     back end through ``buffer_callback`` and through the ``pure_callback`` that older JAX has."""
-    from curvejax.solvers import apply_solved, solved_product
-
     if backend.endswith("pure_callback"):
         request.getfixturevalue("pure_callback")
         backend = "direct"
     A, C = biharmonic_split
-    keep = []
     rng = np.random.default_rng(11)
     u, q = C.shape
     r = rng.standard_normal((u, 3))
-    p = solved_product(spd_system(A, backend, keep), -C, keep, r)
+    p = SOLVERS[backend].system(A).product(-C, r)
     x, dx = (jnp.asarray(rng.standard_normal((q, 3))) for _ in range(2))
     w = jnp.asarray(rng.standard_normal((u, 3)))
     Ad, Cd = A.toarray(), C.toarray()
     tol = 1e-9 if backend == "direct" else 1e-7
     close = lambda a, b: np.abs(np.asarray(a) - b).max() <= tol * np.abs(b).max()  # noqa: E731
-    y, dy = jax.jvp(lambda x: apply_solved(p, x), (x,), (dx,))
+    y, dy = jax.jvp(p.apply, (x,), (dx,))
     assert close(y, np.linalg.solve(Ad, r - Cd @ np.asarray(x)))
     assert close(dy, np.linalg.solve(Ad, -Cd @ np.asarray(dx)))
-    g = jax.jit(jax.grad(lambda x: jnp.sum(w * apply_solved(p, x))))(x)
+    g = jax.jit(jax.grad(lambda x: jnp.sum(w * p.apply(x))))(x)
     assert close(g, -Cd.T @ np.linalg.solve(Ad, np.asarray(w)))
-    batched = jax.vmap(lambda x: apply_solved(p, x))(jnp.stack([x, dx]))
+    batched = jax.vmap(p.apply)(jnp.stack([x, dx]))
     assert close(batched[1], np.linalg.solve(Ad, r - Cd @ np.asarray(dx)))
 
 

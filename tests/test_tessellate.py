@@ -13,6 +13,7 @@ import re
 
 import numpy as np
 import pytest
+from helpers import band_with_close_nodes, wrapped_band
 
 from curvejax import examples as ex
 from curvejax.cycles import find_cycles
@@ -283,24 +284,6 @@ def test_flat_curve_vertices_are_the_projections(sphere):
 # -- the circle fallback -------------------------------------------------------------------
 
 
-def wrapped_band(shear=1.5, k=200, reverse=False):
-    """A boundary loop on the unit cylinder that wraps 300 degrees round it, sheared along the
-    axis: ``theta = 150 + 150 cos(phi)`` degrees, ``z = 0.5 sin(phi) + shear cos(phi)``,
-    normals the cylinder's (outwards).
-
-    Seen from its mean normal (theta = 150 degrees) the back of the band (|theta - 150| > 90)
-    shows behind the front; with a shear the back's edges cross the front's, so the projected
-    loop intersects itself. Without shear the projection folds but its boundary stays simple.
-    """
-    phi = 2 * np.pi * np.arange(k) / k
-    th = np.deg2rad(150 + 150 * np.cos(phi))
-    z = 0.5 * np.sin(phi) + shear * np.cos(phi)
-    P = np.stack([np.cos(th), np.sin(th), z], 1)
-    N = np.stack([np.cos(th), np.sin(th), 0 * z], 1)
-    idx = np.r_[np.arange(k), 0]
-    return CurveNetwork(P, N, [Curve(idx[::-1] if reverse else idx, boundary=True)])
-
-
 @pytest.mark.parametrize("reverse", [False, True])
 def test_folded_patch_falls_back_to_the_circle(reverse):
     d = discretize(wrapped_band(reverse=reverse), 0.05)
@@ -329,18 +312,6 @@ def test_folded_patch_falls_back_to_the_circle(reverse):
     a = cross2(t.uv[:, 1] - t.uv[:, 0], t.uv[:, 2] - t.uv[:, 0])
     assert np.all(a > 0)
     assert np.array_equal(t.V0[: t.n_constrained], rs.points)
-
-
-def band_with_close_nodes(gap=1e-8):
-    """The wrapped band cut into two boundary curves at its point 0 and at a new point ``gap``
-    before it: nodes 0 and 200, joined one way by the whole band and the other by a curve of
-    length ``gap``."""
-    band = wrapped_band()
-    P, N = band.points, band.normals
-    k = len(P)
-    near = P[0] + gap * (P[-1] - P[0]) / np.linalg.norm(P[-1] - P[0])
-    return CurveNetwork(np.vstack([P, near]), np.vstack([N, N[:1]]),
-                        [Curve(np.r_[np.arange(k), k], boundary=True), Curve([k, 0], boundary=True)])
 
 
 def test_folded_patch_whose_circle_fails_names_its_cycle():

@@ -148,8 +148,7 @@ def test_failed_render_leaves_no_file(tmp_path, sphere, monkeypatch, existing):
         path.write_bytes(b"old picture")
 
     def broken_savefig(self, fname, **kwargs):
-        with open(fname, "wb") as f:  # a partial file, as a crash in the middle would leave
-            f.write(b"\x89PNG partial")
+        fname.write(b"\x89PNG partial")  # a partial file, as a crash in the middle would leave
         raise RuntimeError("disk on fire")
 
     monkeypatch.setattr(Figure, "savefig", broken_savefig)

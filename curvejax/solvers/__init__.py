@@ -1,17 +1,29 @@
 """Sparse symmetric positive definite solves, differentiable and usable under ``jit``/``vmap``.
 
-Two back ends behind one interface (DESIGN.md, "Solvers"):
+Two solvers behind one interface (DESIGN.md, "Solvers"), small immutable configurations in the
+manner of lineax's:
 
-- ``direct``: sparse Cholesky factorised once per matrix at setup (``direct.py``);
-- ``cg``: preconditioned conjugate gradients in pure JAX (``cg.py``).
+- :class:`Direct`: sparse Cholesky factorised once per matrix at setup (``direct.py``);
+- :class:`CG`: preconditioned conjugate gradients in pure JAX (``cg.py``).
 
-Both go through ``jax.lax.custom_linear_solve`` with ``symmetric=True``: the matrix does not
-depend on what is differentiated (the normals), so a JVP or VJP is one more solve with the same
-matrix and factor.
+``solver.system(A)`` prepares a SciPy SPD matrix ``A``: a :class:`DirectSystem` or a
+:class:`CGSystem`, pytrees with the same methods (``solve``, ``matvec``, ``product``,
+``check``). Both solve through ``jax.lax.custom_linear_solve`` with ``symmetric=True``: the
+matrix does not depend on what is differentiated (the normals), so a JVP or VJP is one more
+solve with the same matrix and factor.
 
 What the pipeline applies to new normals is a solve after a constant sparse product,
-``x -> A^-1 C x`` (:class:`SolvedProduct`): the direct back end runs both on the host in one
-callback each way, and the reverse pass multiplies by a stored ``C^T`` (``autodiff.linear_map``).
+``x -> A^-1 (r + C x)`` (``system.product(C, r)``, with ``apply``): the direct solver runs both
+on the host in one callback each way, and the reverse pass multiplies by a stored ``C^T``
+(``autodiff.linear_map``).
+
+A direct system or product owns its host factor: the factor lives while the object does (and
+so while a model holding it does), and is freed with it. The copies that JAX makes of these
+pytrees (inside traced code, ``jax.tree.map``) carry the factor's handle only, so the object
+itself must outlive the traced code that uses it.
+
+:func:`solver_of` maps the names the options and the command line take (:data:`SOLVER_NAMES`)
+to solvers; every entry point calls it.
 """
 
 from __future__ import annotations
@@ -22,6 +34,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import partial
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -32,25 +45,13 @@ from ..autodiff import linear_map
 from ..errors import CurvejaxError, OptionError, SolveError
 from ..sparse import SparseMap, from_scipy
 from .cg import cg_solve
-from .direct import (CholeskyFactor, FactoredProduct, direct_matvec, direct_solve, product_apply,
-                     product_transpose, registered)
+from .direct import (FACTORIZERS, CholeskyFactor, FactoredProduct, direct_matvec, direct_solve,
+                     product_apply, product_transpose, registered)
 from .multigrid import Multigrid, multigrid, vcycle
+from .quadratic import FixedQuadratic, fixed_blocks, known_first, min_quad_with_fixed  # noqa: F401
 
-BACKENDS = ("direct", "cg")
-#: CG stops when every residual entry is below this times the largest right-hand side entry:
-#: looser tolerances save few iterations but let central differences of a loss through the
-#: solve drift (``benchmarks/results/design_measurements.md``).
-CG_TOL = 1e-12
-#: CG's tolerance for the transposed solves of the reverse pass (gradients). Their right-hand
-#: sides, cotangents, are rough and took more iterations at ``CG_TOL`` than the forward solves;
-#: at this tolerance the gradient stays well within the tests' bound of the direct solver's
-#: (``benchmarks/results/design_measurements.md``). The forward solves need ``CG_TOL`` because central differences divide their error
-#: by the step; a gradient's error is the adjoint's. Forward-mode tangents (sensitivities) keep
-#: ``CG_TOL``.
-CG_ADJOINT_TOL = 1e-9
-#: CG's iteration limit with the multilevel preconditioner (it needs about a hundred); with
-#: Jacobi the limit is ten times the number of unknowns.
-CG_MAX_STEPS_MG = 2000
+#: The names :func:`solver_of` takes.
+SOLVER_NAMES = ("auto", "direct", "cg")
 
 
 @contextmanager
@@ -82,118 +83,161 @@ def raised_as_solve_error():
 _SOLVE_ERROR_IN_TRACE = re.compile(r"(?:SolveError|EquinoxRuntimeError): ([^\n]+)")
 
 
-def default_backend() -> str:
-    """``solver="auto"``: the direct solver on the CPU (measured fastest there), CG elsewhere."""
-    return "direct" if jax.default_backend() == "cpu" else "cg"
+class Direct(eqx.Module):
+    """Sparse Cholesky, factorised once per matrix on the host (``direct.py``).
 
-
-@jax.tree_util.register_dataclass
-@dataclass(frozen=True)
-class SPDSystem:
-    """A sparse SPD matrix ``A (u,u)`` ready to solve with.
-
-    ``A``: the matrix as a JAX sparse matrix, for ``cg``'s products; None for ``direct``, whose
-    products (which ``custom_linear_solve`` traces but, the matrix being constant, never runs)
-    go to the factor's host copy. ``handle``: the Cholesky factor's handle (``direct``). For
-    ``cg``, the preconditioner: with ``A ~ L diag(d) L`` known, ``mg`` a V-cycle for ``L`` and
-    ``d_inv (u,)`` (see ``multigrid.py``); otherwise Jacobi, ``d_inv`` the inverse diagonal of
-    ``A`` and no ``mg``.
-    ``backend``, ``tol`` and ``max_steps`` are static.
+    ``factorizer``: one of ``direct.FACTORIZERS``; None: ``direct.DEFAULT_FACTORIZER``.
     """
 
-    A: jsparse.BCSR | None
-    d_inv: jax.Array
-    mg: Multigrid | None
-    handle: jax.Array
-    backend: str = field(metadata=dict(static=True))
-    tol: float = field(metadata=dict(static=True))
-    max_steps: int = field(metadata=dict(static=True))
+    factorizer: str | None = eqx.field(default=None, static=True)
+
+    def __check_init__(self):
+        if self.factorizer is not None and self.factorizer not in FACTORIZERS:
+            raise OptionError(f"unknown factorizer {self.factorizer!r}; choose one of {FACTORIZERS}")
+
+    def system(self, A: sp.spmatrix, factors=None, many_solves: bool = False) -> DirectSystem:
+        """The factored system of the SPD ``A (u,u)`` (SciPy). ``many_solves``: whether the
+        factor will serve many solves (``direct.CholeskyFactor``); ``factors`` (a CG
+        preconditioner's) is not needed."""
+        factor = CholeskyFactor(_unknowns(A), self.factorizer, many_solves)
+        return DirectSystem(jnp.asarray(factor.handle, dtype=jnp.int64), factor)
 
 
-def spd_system(A: sp.spmatrix, backend: str, keep: list, tol: float = CG_TOL,
-               max_steps: int | None = None, factors=None, factorizer: str | None = None,
-               many_solves: bool = False) -> SPDSystem:
-    """Prepare ``A`` (SciPy, SPD) for ``backend``; a direct factor is appended to ``keep``,
-    which the caller must hold for as long as it solves.
+class CG(eqx.Module):
+    """Preconditioned conjugate gradients in pure JAX (``cg.py``): runs on accelerators and
+    batches under ``vmap``.
 
-    ``factors = (L, d)``, an SPD ``L (u,u)`` and ``d (u,)`` with ``A ~ L diag(d) L``, gives
-    ``cg`` its multilevel preconditioner; without it, ``cg`` uses Jacobi. ``factorizer``: the
-    direct back end's (``direct.FACTORIZERS``; default ``direct.DEFAULT_FACTORIZER``);
-    ``many_solves``: whether its factor will serve many solves (``direct.CholeskyFactor``).
-    ``tol``: CG's for forward solves; the reverse pass's stop at ``max(tol, CG_ADJOINT_TOL)``.
+    A solve stops when every residual entry is within ``atol + rtol |b_i|`` of zero, the
+    right-hand side ``b`` scaled to unit maximum (lineax's test). ``rtol``: looser tolerances
+    save few iterations but let central differences of a loss through the solve drift.
+    ``adjoint_rtol``: the transposed solves of the reverse pass (gradients) stop at the looser
+    of it and ``rtol`` (and of it and ``atol``): their right-hand sides, cotangents, are rough
+    and cost more iterations, while a gradient's error is the adjoint's, not divided by a step
+    (forward-mode tangents keep ``rtol``). The defaults' measurements:
+    ``benchmarks/results/design_measurements.md``. ``max_steps``: the iteration limit; None:
+    2000 with the multilevel preconditioner, ten times the number of unknowns (at least 1000)
+    with Jacobi.
     """
-    if backend not in BACKENDS:
-        raise OptionError(f"unknown solver {backend!r}; choose one of {BACKENDS} or 'auto'")
+
+    rtol: float = eqx.field(default=1e-12, static=True)
+    atol: float = eqx.field(default=1e-12, static=True)
+    adjoint_rtol: float = eqx.field(default=1e-9, static=True)
+    max_steps: int | None = eqx.field(default=None, static=True)
+
+    def system(self, A: sp.spmatrix, factors=None, many_solves: bool = False) -> CGSystem:
+        """The system of the SPD ``A (u,u)`` (SciPy) for CG. ``factors = (L, d)``, an SPD
+        ``L (u,u)`` and ``d (u,)`` with ``A ~ L diag(d) L``, gives it the multilevel
+        preconditioner (``multigrid.py``); without, Jacobi. ``many_solves`` is the direct
+        solver's concern."""
+        A = _unknowns(A)
+        if factors is None:
+            preconditioner, steps = Jacobi(jnp.asarray(1.0 / A.diagonal())), max(1000, 10 * A.shape[0])
+        else:
+            L, d = factors
+            preconditioner, steps = Multilevel(multigrid(L), jnp.asarray(1.0 / np.asarray(d))), 2000
+        return CGSystem(from_scipy(A), preconditioner, self,
+                        steps if self.max_steps is None else self.max_steps)
+
+
+def solver_of(solver: str | Direct | CG) -> Direct | CG:
+    """The solver that ``solver`` names: a :class:`Direct` or :class:`CG` itself, or one of
+    :data:`SOLVER_NAMES`: ``"direct"``, ``"cg"`` (with their defaults), or ``"auto"``, the
+    direct solver on the CPU (measured fastest there) and CG elsewhere."""
+    if isinstance(solver, (Direct, CG)):
+        return solver
+    if isinstance(solver, str) and solver in SOLVER_NAMES:
+        if solver == "auto":
+            solver = "direct" if jax.default_backend() == "cpu" else "cg"
+        return Direct() if solver == "direct" else CG()
+    raise OptionError(f"unknown solver {solver!r}; choose one of {', '.join(map(repr, SOLVER_NAMES))}, "
+                      "or give a curvejax.solvers.Direct or CG")
+
+
+def _unknowns(A: sp.spmatrix) -> sp.csr_matrix:
     if A.shape[0] == 0:
         raise SolveError("the system has no unknowns: every vertex is constrained")
-    A = sp.csr_matrix(A)
-    handle, mg, d_inv = -1, None, 1.0 / A.diagonal()
-    if backend == "direct":
-        factor = CholeskyFactor(A, factorizer, many_solves)
-        keep.append(factor)
-        handle = factor.handle
-    elif factors is not None:
-        L, d = factors
-        mg, d_inv = multigrid(L), 1.0 / np.asarray(d)
-    return SPDSystem(
-        None if backend == "direct" else from_scipy(A), jnp.asarray(d_inv), mg,
-        jnp.asarray(handle, dtype=jnp.int64),
-        backend, tol, max_steps if max_steps is not None else
-        (CG_MAX_STEPS_MG if mg is not None else max(1000, 10 * A.shape[0])),
-    )
+    return sp.csr_matrix(A)
 
 
-@jax.tree_util.register_dataclass
-@dataclass(frozen=True)
-class SolvedProduct:
-    """The map ``x (q,d) -> A^-1 (r + C x) (u,d)`` for the matrix ``A (u,u)`` of ``system``, a
-    constant sparse ``C (u,q)`` and a constant ``r (u,d)`` (or none), see :func:`apply_solved`.
+def _checked_finite(x, what: str) -> float:
+    """A direct solve's check: a Cholesky back-substitution is exact to rounding, so its
+    residual is not worth a matvec; only non-finite values say it failed."""
+    if not np.isfinite(np.asarray(x)).all():
+        raise SolveError(f"the {what} solve gave non-finite values; the matrix may be "
+                         "singular: check for degenerate triangles or patches")
+    return 0.0
 
-    ``direct``: ``handle`` of the host's :class:`direct.FactoredProduct`, which holds ``C`` and
-    ``r``; ``cg``: ``C`` (with its transpose) and ``r``. Static: ``shape = (u, q)`` and
-    ``affine``, whether there is an ``r``.
-    """
 
-    system: SPDSystem
-    C: SparseMap | None
-    r: jax.Array | None
+# -- the direct solver's system and products -------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class DirectSystem:
+    """The factor of an SPD ``A (u,u)``: a pytree of its ``handle`` (an array, so that compiled
+    functions serve every factor of the same size). ``factor``: the host factor, which this
+    object keeps alive; not part of the pytree (None in JAX's copies)."""
+
     handle: jax.Array
-    shape: tuple = field(metadata=dict(static=True))
-    affine: bool = field(metadata=dict(static=True))
+    factor: CholeskyFactor | None = None
+
+    def matvec(self, x: jax.Array) -> jax.Array:
+        """``A x`` for ``x (u,d)``, on the host (``custom_linear_solve`` traces it but, the
+        matrix being constant, never runs it)."""
+        return direct_matvec(self.handle, x)
+
+    def solve(self, b: jax.Array, x0: jax.Array | None = None) -> jax.Array:
+        """``A^-1 b`` for ``b (u,d)`` by back-substitution (``x0``, a warm start, is CG's)."""
+        back_substitute = lambda _, r: direct_solve(self.handle, r)  # noqa: E731
+        return jax.lax.custom_linear_solve(self.matvec, b, back_substitute, symmetric=True,
+                                           transpose_solve=back_substitute)
+
+    def product(self, C: sp.spmatrix, r: np.ndarray | None = None) -> DirectProduct:
+        """The map ``x (q,d) -> A^-1 (r + C x) (u,d)`` for a constant sparse ``C (u,q)``
+        (SciPy) and a constant ``r (u,d)`` or none, both held on the host."""
+        C = sp.csr_matrix(C)
+        product = FactoredProduct(registered(self.handle), C, r)
+        return DirectProduct(jnp.asarray(product.handle, dtype=jnp.int64), C.shape, r is not None,
+                             product)
+
+    def check(self, x, b, what: str) -> float:
+        """Raise :class:`SolveError` when the solve of ``what`` gave non-finite ``x`` (``b`` is
+        CG's concern)."""
+        return _checked_finite(x, what)
 
 
-def solved_product(system: SPDSystem, C: sp.spmatrix, keep: list,
-                   r: np.ndarray | None = None) -> SolvedProduct:
-    """:class:`SolvedProduct` of ``system``, ``C`` (SciPy) and ``r``; a host product is
-    appended to ``keep``, which the caller must hold while it applies the map."""
-    C = sp.csr_matrix(C)
-    if system.backend == "direct":
-        product = FactoredProduct(registered(system.handle), C, r)
-        keep.append(product)
-        return SolvedProduct(system, None, None, jnp.asarray(product.handle, dtype=jnp.int64),
-                             C.shape, r is not None)
-    return SolvedProduct(system, SparseMap.of(C), None if r is None else jnp.asarray(r),
-                         jnp.asarray(-1, dtype=jnp.int64), C.shape, r is not None)
+jax.tree_util.register_pytree_node(DirectSystem, lambda s: ((s.handle,), None),
+                                   lambda _, leaves: DirectSystem(*leaves))
 
 
-def apply_solved(p: SolvedProduct, x: jax.Array) -> jax.Array:
-    """``A^-1 (r + C x) (u,d)`` for ``x (q,d)``; differentiable both ways and vmap-able.
+@dataclass(frozen=True, eq=False)
+class DirectProduct:
+    """``x (q,d) -> A^-1 (r + C x) (u,d)`` on the host (``direct.FactoredProduct``, which holds
+    ``C``, ``r`` and the factor): a pytree of its ``handle``; static: ``shape = (u, q)`` and
+    ``affine``, whether there is an ``r``. ``product``: the host object, kept alive by this
+    one; not part of the pytree."""
 
-    ``direct``: one host callback, whose derivative is the linear part ``A^-1 C``, a callback
-    transposed by one for ``C^T A^-1`` (``autodiff.linear_map``); ``cg``: one solve of
-    ``r + C x`` (differentiated by ``custom_linear_solve``, one more solve each way).
-    """
-    u, q = p.shape
-    if p.system.backend == "cg":
-        return solve(p.system, _right_hand_side(p, x))
-    if p.affine:
-        return _solved_affine_on_host(p.handle, x, u, q)
-    return _solved_linear(p.handle, x, u, q)
+    handle: jax.Array
+    shape: tuple
+    affine: bool
+    product: FactoredProduct | None = None
+
+    def apply(self, x: jax.Array) -> jax.Array:
+        """``A^-1 (r + C x) (u,d)`` for ``x (q,d)``; differentiable both ways and vmap-able: one
+        host callback, whose derivative is the linear part ``A^-1 C``, a callback transposed by
+        one for ``C^T A^-1`` (``autodiff.linear_map``)."""
+        u, q = self.shape
+        if self.affine:
+            return _solved_affine_on_host(self.handle, x, u, q)
+        return _solved_linear(self.handle, x, u, q)
+
+    def check(self, x, y, what: str) -> float:
+        """Raise :class:`SolveError` when ``y = self.apply(x)``, the solve of ``what``, is not
+        finite."""
+        return _checked_finite(y, what)
 
 
-def _right_hand_side(p: SolvedProduct, x: jax.Array) -> jax.Array:
-    """``r + C x`` (``cg``)."""
-    return p.r + p.C @ x if p.affine else p.C @ x
+jax.tree_util.register_pytree_node(DirectProduct, lambda p: ((p.handle,), (p.shape, p.affine)),
+                                   lambda aux, leaves: DirectProduct(*leaves, *aux))
 
 
 @partial(jax.custom_jvp, nondiff_argnums=(2, 3))
@@ -214,76 +258,118 @@ def _solved_linear(handle, x, u: int, q: int):
                       x, u)
 
 
-def residual_check(p: SolvedProduct, x: jax.Array, y: jax.Array, what: str) -> float:
-    """:func:`check_converged` for ``y = apply_solved(p, x)``."""
-    return check_converged(p.system, y, lambda: _right_hand_side(p, x), what)
+# -- CG's system and products -----------------------------------------------------------------
 
 
-def unknown_factors(L: sp.spmatrix, d: np.ndarray, k: int) -> tuple[sp.csr_matrix, np.ndarray]:
-    """The ``factors`` argument of :func:`spd_system` for the unknowns ``k..`` of
-    ``Q = L_s diag(d) L_s``: the SPD block ``-L_s[k:, k:]`` and ``d[k:]``, for the cotangent
-    matrix ``L_s (n,n)`` (negative semidefinite) and ``d (n,)``."""
-    return -sp.csr_matrix(L)[k:, k:], np.asarray(d)[k:]
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class Jacobi:
+    """The preconditioner ``r (u,d) -> diag(d_inv) r``, ``d_inv (u,)`` the inverse diagonal."""
+
+    d_inv: jax.Array
+
+    def __call__(self, r: jax.Array) -> jax.Array:
+        return self.d_inv[:, None] * r
 
 
-def _matvec(system: SPDSystem):
-    """``x -> A x``: JAX's sparse product (``cg``), or the host's through a callback (``direct``)."""
-    if system.backend == "direct":
-        return lambda x: direct_matvec(system.handle, x)
-    return lambda x: system.A @ x
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class Multilevel:
+    """The preconditioner ``r (u,d) -> L^-1 diag(d_inv) L^-1 r ~ A^-1 r`` for
+    ``A ~ L diag(d) L``, each ``L^-1`` one V-cycle ``mg`` (``multigrid.py``)."""
+
+    mg: Multigrid
+    d_inv: jax.Array
+
+    def __call__(self, r: jax.Array) -> jax.Array:
+        return vcycle(self.mg, self.d_inv[:, None] * vcycle(self.mg, r))
 
 
-def precondition(system: SPDSystem, r: jax.Array) -> jax.Array:
-    """The ``cg`` preconditioner applied to ``r (u,d)``: ``~ A^-1 r``."""
-    if system.mg is None:
-        return system.d_inv[:, None] * r
-    return vcycle(system.mg, system.d_inv[:, None] * vcycle(system.mg, r))
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class CGSystem:
+    """An SPD ``A (u,u)`` for CG: the matrix as a JAX sparse matrix and its ``preconditioner``;
+    static: the ``solver`` and its iteration limit ``max_steps``."""
 
+    A: jsparse.BCSR
+    preconditioner: Jacobi | Multilevel
+    solver: CG = field(metadata=dict(static=True))
+    max_steps: int = field(metadata=dict(static=True))
 
-def solve(system: SPDSystem, b: jax.Array, x0: jax.Array | None = None) -> jax.Array:
-    """``A^-1 b`` for ``b (u,d)``; ``x0`` warm-starts CG (the direct solver ignores it). CG's
-    transposed solves (the reverse pass) run from zero to the looser of ``system.tol`` and
-    :data:`CG_ADJOINT_TOL`."""
-    matvec = _matvec(system)
+    def matvec(self, x: jax.Array) -> jax.Array:
+        """``A x`` for ``x (u,d)``."""
+        return self.A @ x
 
-    def inverse(tol, x0):
-        def run(_, r):
-            if system.backend == "direct":
-                return direct_solve(system.handle, r)
-            return cg_solve(matvec, lambda v: precondition(system, v), r, x0, tol, system.max_steps)[0]
-        return run
+    def solve(self, b: jax.Array, x0: jax.Array | None = None) -> jax.Array:
+        """``A^-1 b`` for ``b (u,d)``, warm-started from ``x0`` (None: zero); the transposed
+        solves of the reverse pass run from zero to ``solver.adjoint_rtol`` (:class:`CG`)."""
+        s = self.solver
 
-    return jax.lax.custom_linear_solve(matvec, b, inverse(system.tol, x0), symmetric=True,
-                                       transpose_solve=inverse(max(system.tol, CG_ADJOINT_TOL), None))
+        def inverse(rtol, atol, x0):
+            return lambda _, r: cg_solve(self.matvec, self.preconditioner, r, x0, rtol, atol,
+                                         self.max_steps)[0]
+
+        adjoint = inverse(max(s.rtol, s.adjoint_rtol), max(s.atol, s.adjoint_rtol), None)
+        return jax.lax.custom_linear_solve(self.matvec, b, inverse(s.rtol, s.atol, x0),
+                                           symmetric=True, transpose_solve=adjoint)
+
+    def iterations(self, b: jax.Array, x0: jax.Array | None = None):
+        """``(x, steps)``: one CG solve of ``A x = b`` that also reports its iteration count
+        (for benchmarks; not differentiable)."""
+        return _cg_iterations(self, b, x0)
+
+    def product(self, C: sp.spmatrix, r: np.ndarray | None = None) -> CGProduct:
+        """The map ``x (q,d) -> A^-1 (r + C x) (u,d)`` for a constant sparse ``C (u,q)``
+        (SciPy) and a constant ``r (u,d)`` or none."""
+        return CGProduct(self, SparseMap.of(sp.csr_matrix(C)), None if r is None else jnp.asarray(r))
+
+    def residual(self, x: jax.Array, b: jax.Array) -> float:
+        """``|A x - b| / |b|`` (Frobenius), for checking a solve after the fact."""
+        r = self.matvec(x) - b
+        return float(jnp.linalg.norm(r) / jnp.maximum(jnp.linalg.norm(b), 1e-300))
+
+    def check(self, x, b, what: str, bound: float = 1e-6) -> float:
+        """Raise :class:`SolveError` when the solve of ``what`` left a relative residual above
+        ``bound`` (or a non-finite one); ``b``: the right-hand side, or a function that
+        computes it. Returns the residual."""
+        res = self.residual(x, b() if callable(b) else b)
+        if not np.isfinite(res) or res > bound:
+            raise SolveError(f"the {what} solve did not converge (relative residual {res:.3g}); CG "
+                             f"stopped at its limit of {self.max_steps} iterations; use "
+                             "solver='direct', or a coarser spacing")
+        return res
 
 
 @jax.jit
-def cg_iterations(system: SPDSystem, b: jax.Array, x0: jax.Array | None = None):
-    """``(x, steps)``: one CG solve of ``A x = b`` that also reports its iteration count (for
-    benchmarks; not differentiable)."""
-    return cg_solve(_matvec(system), lambda v: precondition(system, v), b, x0, system.tol,
-                    system.max_steps)
+def _cg_iterations(system: CGSystem, b: jax.Array, x0: jax.Array | None):
+    s = system.solver
+    return cg_solve(system.matvec, system.preconditioner, b, x0, s.rtol, s.atol, system.max_steps)
 
 
-def relative_residual(system: SPDSystem, x: jax.Array, b: jax.Array) -> float:
-    """``|A x - b| / |b|`` (Frobenius), for checking a solve after the fact."""
-    r = _matvec(system)(x) - b
-    return float(jnp.linalg.norm(r) / jnp.maximum(jnp.linalg.norm(b), 1e-300))
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class CGProduct:
+    """``x (q,d) -> A^-1 (r + C x) (u,d)`` by CG: the ``system`` of ``A``, ``C (u,q)`` (with its
+    transpose) and ``r (u,d)`` or None."""
+
+    system: CGSystem
+    C: SparseMap
+    r: jax.Array | None
+
+    def apply(self, x: jax.Array) -> jax.Array:
+        """``A^-1 (r + C x) (u,d)`` for ``x (q,d)``: one solve, differentiated by
+        ``custom_linear_solve`` (one more solve each way); vmap-able."""
+        return self.system.solve(self.right_hand_side(x))
+
+    def right_hand_side(self, x: jax.Array) -> jax.Array:
+        """``r + C x``."""
+        return self.C @ x if self.r is None else self.r + self.C @ x
+
+    def check(self, x, y, what: str) -> float:
+        """:meth:`CGSystem.check` for ``y = self.apply(x)``, the solve of ``what``."""
+        return self.system.check(y, lambda: self.right_hand_side(x), what)
 
 
-def check_converged(system: SPDSystem, x, b, what: str, bound: float = 1e-6) -> float:
-    """Raise :class:`SolveError` when the solve of ``what`` left a residual above ``bound``
-    (CG), or a non-finite solution (both back ends: a Cholesky back-substitution is exact to
-    rounding, so its residual is not worth a matvec). ``b``: the right-hand side, or a function
-    that computes it (called for CG only)."""
-    if system.backend == "direct":
-        if not np.isfinite(np.asarray(x)).all():
-            raise SolveError(f"the {what} solve gave non-finite values; the matrix may be "
-                             "singular: check for degenerate triangles or patches")
-        return 0.0
-    res = relative_residual(system, x, b() if callable(b) else b)
-    if not np.isfinite(res) or res > bound:
-        raise SolveError(f"the {what} solve did not converge (relative residual {res:.3g}); CG "
-                         f"stopped at its limit of {system.max_steps} iterations; use "
-                         "solver='direct', or a coarser spacing")
-    return res
+#: What ``system.product`` makes: ``apply`` and ``check`` as above.
+SolvedProduct = DirectProduct | CGProduct
+System = DirectSystem | CGSystem

@@ -1,8 +1,8 @@
 """Preconditioned conjugate gradients in pure JAX (lineax), on a JAX sparse matvec.
 
 This path runs on accelerators and batches under ``vmap``. Convergence is tested in lineax's
-element-wise form, ``|r_i| <= tol * max|b|`` and the same for the last step, after scaling the
-right-hand side to unit maximum.
+element-wise form, ``|r_i| <= atol + rtol |b_i|`` and the same for the last step, after scaling
+the right-hand side to unit maximum.
 
 A solve that stops short (its iteration limit, or a breakdown) raises inside the compiled
 program, as lineax's ``throw=True`` would, but with a message that says what to do: under
@@ -21,7 +21,7 @@ import lineax as lx
 NOT_CONVERGED = "the CG solve did not converge"
 
 
-def cg_solve(matvec, precondition, b: jax.Array, x0: jax.Array | None, tol: float,
+def cg_solve(matvec, precondition, b: jax.Array, x0: jax.Array | None, rtol: float, atol: float,
              max_steps: int) -> tuple[jax.Array, jax.Array]:
     """Solve ``A x = b`` for ``b (n,d)`` by CG: ``(x, steps)``.
 
@@ -36,9 +36,9 @@ def cg_solve(matvec, precondition, b: jax.Array, x0: jax.Array | None, tol: floa
     options = {"preconditioner": P}
     if x0 is not None:
         options["y0"] = x0 / scale
-    solver = lx.CG(rtol=tol, atol=tol, max_steps=max_steps)
+    solver = lx.CG(rtol=rtol, atol=atol, max_steps=max_steps)
     sol = lx.linear_solve(A, b / scale, solver, options=options, throw=False)
     x = eqx.error_if(sol.value, sol.result != lx.RESULTS.successful,
                      f"{NOT_CONVERGED}: it stopped at its limit of {max_steps} iterations "
-                     f"(relative tolerance {tol:g}); use solver='direct', or a coarser spacing")
+                     f"(relative tolerance {rtol:g}); use solver='direct', or a coarser spacing")
     return x * scale, sol.stats["num_steps"]
