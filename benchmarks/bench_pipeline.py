@@ -6,10 +6,11 @@
 For the sphere and torus networks at spacings giving about 2.5k, 10k, 40k and 160k vertices:
 the whole ``surface()`` (warm: compiled once beforehand) and its stages; on the same mesh and
 constraints, ``igl.harmonic(V, F, b, bc, k=2)`` in the same process, and the ratio of our total
-to it; the same with ``laplacian="planar"`` (one factorisation); a re-solve for new normals (the
+to it; the same for the paper's surface (``refine=0``: the default also tries a refinement
+round, ``refine.py``) and with ``laplacian="planar"`` (one factorisation); a re-solve for new normals (the
 jit-compiled ``fn`` of ``normals_to_vertices``, warm); one gradient of a scalar of ``fn``; the
 ``cg`` path's iterations and time against ``direct``; and the process's peak memory. Each
-timing is the median of ``--runs`` rounds, each running ours, planar, igl, and ``BURST``
+timing is the median of ``--runs`` rounds, each running ours, planar, the paper's, igl, and ``BURST``
 re-solves and gradients back to back (their median) in turn.
 
 Writes DIR/bench_pipeline.json, DIR/bench_pipeline.md and DIR/bench_scaling.png (time against
@@ -85,6 +86,7 @@ def bench_one(shape: str, target: int, runs: int) -> dict:
     jobs = {
         "total": lambda: surfaces.append(curvejax.surface(net)) or surfaces[-1],
         "planar": lambda: curvejax.surface(net, laplacian="planar"),
+        "paper": lambda: curvejax.surface(net, refine=0),
         "igl": lambda: igl.harmonic(s.vertices, s.faces, b, s.vertices[b], 2),
         "resolve": lambda: fn(next(normals)),
         "gradient": lambda: grad(next(normals), fn.model),
@@ -98,11 +100,12 @@ def bench_one(shape: str, target: int, runs: int) -> dict:
         for k, f in jobs.items():
             times[k].append(_median_time(f, BURST if k in ("resolve", "gradient") else 1)[0])
     med = {k: statistics.median(v) for k, v in times.items()}
-    total, planar, igl_time, resolve, gradient = (med[k] for k in jobs)
+    total, planar, paper, igl_time, resolve, gradient = (med[k] for k in jobs)
     stages = {k: statistics.median(x.timings[k] for x in surfaces) for k in surfaces[0].timings}
     row = dict(shape=shape, spacing=h, n_vertices=len(s.vertices), n_constrained=len(b),
                total=total, igl_harmonic=igl_time, ratio=total / igl_time,
                planar_total=planar, planar_ratio=planar / igl_time,
+               paper_total=paper, paper_ratio=paper / igl_time,
                resolve=resolve, resolve_ratio=resolve / igl_time,
                gradient=gradient, gradient_per_resolve=gradient / resolve,
                stages=stages)
@@ -134,14 +137,14 @@ def _cg_against_direct(net, runs) -> dict:
 
 
 def markdown(rows) -> str:
-    head = ("| shape | vertices | constrained | total (s) | igl.harmonic (s) | ratio | planar ratio "
-            "| re-solve / igl | gradient / re-solve | cg fn (s) | direct fn (s) | cg iters (warm) "
-            "| peak RSS (MB) |\n|" + "---|" * 13)
+    head = ("| shape | vertices | constrained | total (s) | igl.harmonic (s) | ratio | paper ratio "
+            "| planar ratio | re-solve / igl | gradient / re-solve | cg fn (s) | direct fn (s) "
+            "| cg iters (warm) | peak RSS (MB) |\n|" + "---|" * 14)
     lines = [head]
     for r in rows:
         lines.append(
             f"| {r['shape']} | {r['n_vertices']} | {r['n_constrained']} | {r['total']:.3f} "
-            f"| {r['igl_harmonic']:.3f} | {r['ratio']:.2f} | {r['planar_ratio']:.2f} "
+            f"| {r['igl_harmonic']:.3f} | {r['ratio']:.2f} | {r['paper_ratio']:.2f} | {r['planar_ratio']:.2f} "
             f"| {r['resolve_ratio']:.3f} | {r['gradient_per_resolve']:.2f} | {_get(r, 'cg_fn')} "
             f"| {_get(r, 'direct_fn')} | {r.get('cg_iterations', '-')} ({r.get('cg_warm_iterations', '-')}) "
             f"| {r['peak_rss_mb']:.0f} |")

@@ -65,8 +65,8 @@ ENERGY_HELP = {
     "uniform": "energy (2) as printed (matrix L M^-2 L)",
 }
 NORMALS_HELP = {
-    "auto": "the input's own normals, or inferred as by infer when it has none (OBJ polylines "
-            "without vn lines)",
+    "auto": "the input's own normals, or inferred as by initial when it has none (OBJ "
+            "polylines without vn lines)",
     "given": "the input's own normals (an error if it has none)",
     "infer": "inferred from the curves (node planes, rotation-minimising frames), then optimised "
              "for a fair surface (curvejax.infer_normals); the input's own are ignored",
@@ -74,7 +74,7 @@ NORMALS_HELP = {
 }
 NORMALS_DEFAULT = "auto"
 SURFACE_DEFAULTS = dict(method="ours", solver="auto", laplacian="initial", curvature="signed",
-                        energy="area", refine=0)
+                        energy="area", refine=None)
 
 
 def _choice_help(what: str, choices: dict, default: str) -> str:
@@ -97,7 +97,9 @@ def _load(args):
         net = read_polylines(args.input, tolerance=args.join)
         if normals == "given" or (normals == "auto" and net.normals is not None):
             return net.network()
-        normals = "infer" if normals == "auto" else normals
+        # the curves' own frames: with the refinement rounds the optimised normals give surfaces
+        # no closer to the shape on any network measured (README, "Polylines without normals")
+        normals = "initial" if normals == "auto" else normals
     else:
         net = read_network(args.input)
     if normals in ("given", "auto"):
@@ -314,8 +316,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--refine", type=int, default=d["refine"], metavar="ROUNDS",
                    help="at most this many refinement rounds after the paper's solve, each taking "
                         "the metric, N* and formula (1) from the current surface; they stop once "
-                        "a round's step is out of proportion to the one before (default "
-                        f"{d['refine']}: the paper's surface; 5 helps on networks cut from real shapes)")
+                        "a round's step is out of proportion to the one before (0: the paper's "
+                        "surface; default: 5 where they apply, method ours with laplacian "
+                        "initial, none elsewhere)")
     p.add_argument("--stats", help="write sizes, timings and options to this .json file")
     p.add_argument("--render", help="write a picture of the surface to this .png file")
     p.set_defaults(run=_surface)

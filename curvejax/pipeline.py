@@ -35,7 +35,7 @@ from .energy import (ENERGIES, EnergySystem, energy_matrices, energy_system, sof
                      solve_positions)
 from .solvers import (CG, Direct, SolvedProduct, known_first, min_quad_with_fixed, raised_as_solve_error,
                       solver_of)
-from .refine import Rounds, largest_move, normal_update, refined, rounds_taken, taken
+from .refine import ROUNDS, Rounds, largest_move, normal_update, refined, rounds_taken, taken
 from .tessellate import Tessellation, least_spacing, patches_area, tessellate
 
 
@@ -407,7 +407,7 @@ def as_network(net) -> CurveNetwork:
 def surface(net: CurveNetwork | str | os.PathLike, spacing: float | None = None, method: str = "ours",
             solver: str | Direct | CG = "auto", soft_weight: float | None = None,
             laplacian: str = "initial", curvature: str = "signed", energy: str = "area",
-            refine: int = 0) -> Surface:
+            refine: int | None = None) -> Surface:
     """Surface the curve network ``net`` (the paper's whole pipeline, Section 3.1), or the one
     in the file ``net`` names.
 
@@ -424,9 +424,10 @@ def surface(net: CurveNetwork | str | os.PathLike, spacing: float | None = None,
     paper's; the baselines always take these, as ``V*`` does). ``curvature``: ``"signed"`` or
     ``"norm"`` (``curvature.py``; method4's ``b1`` too). ``energy``: ``"area"`` or ``"uniform"``
     (``energy.py``; ours only). ``refine``: at most this many refinement rounds after the paper's
-    solve (``refine.py``; 0: the paper's surface; ours with ``laplacian="initial"`` only);
+    solve (``refine.py``; ours with ``laplacian="initial"`` only); 0 gives the paper's surface,
+    and None (the default) ``refine.ROUNDS`` rounds where they apply, none elsewhere.
     ``Surface.refinement`` records the largest vertex move of the paper's solve from ``V*`` and
-    of each round tried (``refine.taken``).
+    of each round tried (``refine.taken``); ``Surface.options["refine"]`` the rounds allowed.
     """
     net = as_network(net)
     options = dict(method=method, solver=solver, soft_weight=soft_weight, laplacian=laplacian,
@@ -438,6 +439,7 @@ def surface(net: CurveNetwork | str | os.PathLike, spacing: float | None = None,
         return _peer_surface(net, options)
     disc = discretize(net, spacing)
     tess = disc.tessellation
+    options["refine"] = _refine_option(options)[1]
     V, N_star, V_star, h, timings, moves = _solve(Problem.of(disc), net.normals, options)
     return Surface(V, tess.F, tess.constrained, N_star, V_star, h, {**disc.timings, **timings},
                    options, tess.fallback, disc.resampling.spacing, moves)
@@ -493,6 +495,7 @@ def surface_mesh(V0: np.ndarray, F: np.ndarray, b: np.ndarray, positions: np.nda
     edges = np.unique(np.sort(edges[(edges < len(b)).all(1)], 1), axis=0)
     problem = Problem(Fp, V0[order][Fp], n, positions, sp.identity(len(b), format="csr"), 0, edges)
     options = {**DEFAULTS, **options}
+    options["refine"] = _refine_option(options)[1]
     V, N_star, V_star, h, timings, moves = _solve(problem, normals / lengths, options)
     return Surface(V[rank], F, b, N_star[rank], V_star[rank], h[rank], timings, options,
                    refinement=moves)
@@ -512,10 +515,18 @@ def _solve(problem: Problem, normals_in: np.ndarray, options: dict):
     return V, N_star, V_star, h, timings, moves
 
 
-def _refine_option(options: dict) -> tuple[dict, int]:
-    """``(options without "refine", its number of rounds)``, checked."""
+def _refine_option(options: dict, differentiable: bool = False) -> tuple[dict, int]:
+    """``(options without "refine", its number of rounds)``, checked; ``refine=None`` is
+    ``refine.ROUNDS`` where the options allow rounds (method ``"ours"`` with ``laplacian
+    "initial"``, and for the ``differentiable`` map hard constraints and the area energy),
+    else 0."""
     options = dict(options)
-    rounds = options.pop("refine", 0)
+    rounds = options.pop("refine", None)
+    if rounds is None:
+        allowed = options["method"] == "ours" and options["laplacian"] == "initial"
+        if differentiable:
+            allowed &= options["soft_weight"] is None and options["energy"] == "area"
+        rounds = ROUNDS if allowed else 0
     if not (isinstance(rounds, (int, np.integer)) and not isinstance(rounds, bool) and rounds >= 0):
         raise OptionError(f"refine must be a number of rounds, an integer >= 0; got {rounds!r}")
     if rounds and (options["method"] != "ours" or options["laplacian"] != "initial"):
@@ -620,7 +631,7 @@ def normals_to_vertices(net: CurveNetwork, spacing: float | None = None, **optio
     constraints and the area energy only).
     """
     net = as_network(net)
-    options, rounds = _refine_option({**DEFAULTS, **options})
+    options, rounds = _refine_option({**DEFAULTS, **options}, differentiable=True)
     if options["method"] in HOST_BASELINES + PEERS:
         raise OptionError(f"method {options['method']!r} is solved outside JAX (SciPy or pymeshlab) and "
                           "has no differentiable map; use surface() for it")

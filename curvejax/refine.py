@@ -37,6 +37,9 @@ from .errors import SolveError
 from .geometry import dot, normalize, vertex_normals, vertex_normals_jax
 from .operators import _laplacian_values, voronoi_areas
 
+#: The rounds allowed by default (``surface(refine=None)``); the stopping rule (:func:`taken`)
+#: ends them sooner where they stop helping.
+ROUNDS = 5
 #: A round whose step (largest vertex move) is below this fraction of the step before it is not
 #: taken: the iteration was already at its fixed point to the method's accuracy (the ratios that
 #: set it: ``experiments/refinement.py``, ``paper_figs/refinement.md``).

@@ -8,7 +8,7 @@ meshes ``M_i, M_{i+1}`` is measured (``metrics.hausdorff``, vertex-to-triangle b
 networks: Table 1's sphere (0.1 down to 0.00625, about 340k vertices), the 4x4 torus
 (0.8 down to 0.05), the ellipsoid with semi-axes 1.5, 1, 0.75 (its three principal ellipses,
 0.1 down to 0.00625) and, when ``../shared`` holds it, the lilium (0.1 down to 0.00625), also
-with ``refine=5`` (``refine.py``). ``--only NAME...`` runs some of them.
+as the paper's one-shot surface (``refine=0``; the default refines, ``refine.py``). ``--only NAME...`` runs some of them.
 ``--quick`` starts at twice the spacing and skips the lilium.
 
 Measured: order about 2 on the sphere and the ellipsoid, 1.4 on the torus; the lilium's
@@ -43,7 +43,7 @@ NETWORKS = {
     "torus": (examples.torus, 0.8, metrics.torus_distance, {}),
     "ellipsoid": (examples.ellipsoid, 0.1, None, {}),
     "lilium": (lambda: curvejax.read_net(LILIUM), 0.1, None, {}),
-    "lilium, refine 5": (lambda: curvejax.read_net(LILIUM), 0.1, None, dict(refine=5)),
+    "lilium, paper": (lambda: curvejax.read_net(LILIUM), 0.1, None, dict(refine=0)),
 }
 
 

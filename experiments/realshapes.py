@@ -10,7 +10,8 @@ front of a cow (open, its boundary a tagged curve). Distances are from every out
 the truth mesh (point-to-triangle), in % of the truth's bounding-box diagonal; the lilium's
 truth is ``lilium.off`` brought into the network's frame by ICP (``metrics.rigid_align``).
 
-"ours-refined" is ours with ``refine=5`` (``refine.py``).
+"ours" is the default, with refinement rounds (``refine.py``); "paper" is the paper's one-shot
+surface (``refine=0``).
 
 Screened Poisson's depth and point weight are chosen by a sweep (depth 7-10, point weight 0, 1,
 4, 16) on the three closed shapes: the smallest depth, then weight, whose mean RMS is within 1%
@@ -22,7 +23,7 @@ the holes it cuts (truth to result). ``--quick``: depth 9 and point weights 1, 4
 
 Writes DIR/realshapes.csv (one row per shape: sizes, RMS and max distance of each method,
 Poisson's distance from the curves, seconds), realshapes_poisson_sweep.csv,
-realshapes_trim_sweep.csv and realshapes.png (rows: shapes; columns: ours, ours refined,
+realshapes_trim_sweep.csv and realshapes.png (rows: shapes; columns: ours, paper,
 biharmonic, triharmonic, Poisson; distance maps on one colour scale per row, set by ours, biharmonic and
 Poisson, the curves drawn in red).
 """
@@ -42,9 +43,9 @@ from _experiment import arguments, print_rows, scratch, write_csv  # noqa: E402
 import curvejax  # noqa: E402
 from curvejax import baselines, examples, metrics, viz  # noqa: E402
 
-METHODS = ("ours", "ours-refined", "biharmonic", "triharmonic", "poisson")
+METHODS = ("ours", "paper", "biharmonic", "triharmonic", "poisson")
 #: surface()'s options per method name
-OPTIONS = {"ours-refined": dict(refine=5)}
+OPTIONS = {"paper": dict(refine=0)}
 CLOSED = ("spot", "bunny", "bunny-bored")
 OPEN = ("lilium", "cow-front")
 DEPTHS, WEIGHTS = (7, 8, 9, 10), (0.0, 1.0, 4.0, 16.0)
@@ -54,7 +55,7 @@ TOLERANCE = 0.01
 TRIMS, QUICK_TRIMS = (0.0, 0.02, 0.05, 0.1, 0.2, 0.3), (0.0, 0.1, 0.2)
 #: the methods whose distances set a row's colour scale: triharmonic explodes on the bunny's
 #: folded patches (distances past the whole shape) and would wash its row out
-SCALE_FROM = ("ours", "ours-refined", "biharmonic", "poisson")
+SCALE_FROM = ("ours", "paper", "biharmonic", "poisson")
 #: per shape: a rotation of the coordinates for the picture (matplotlib's vertical is z) as
 #: (source axis of x, y, z), and the camera (elevation, azimuth)
 VIEWS = {"spot": ((2, 0, 1), (15, -130)), "lilium": ((0, 1, 2), (55, -60)),

@@ -94,9 +94,15 @@ def test_cli_surfaces_polylines_without_normals(tmp_path, capsys):
     out = tmp_path / "out.obj"
     assert main(["surface", str(tmp_path / "curves.obj"), "--spacing", "0.15", "-o", str(out)]) == 0
     lines = capsys.readouterr().out.splitlines()
-    assert len(lines) == 2 and lines[0].startswith("normals inferred:") and "L-BFGS" in lines[0]
+    assert len(lines) == 2 and lines[0].startswith("normals inferred from the curves alone")
     V, _ = igl.read_triangle_mesh(str(out))
     # the sphere from inferred normals: far closer than the biharmonic surface (~0.02 RMS)
+    assert np.sqrt(np.mean(metrics.sphere_distance(V) ** 2)) < 2e-3
+    assert main(["surface", str(tmp_path / "curves.obj"), "--spacing", "0.15", "-o", str(out),
+                 "--normals", "infer"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 2 and lines[0].startswith("normals inferred:") and "L-BFGS" in lines[0]
+    V, _ = igl.read_triangle_mesh(str(out))
     assert np.sqrt(np.mean(metrics.sphere_distance(V) ** 2)) < 2e-3
     assert main(["surface", str(tmp_path / "curves.obj"), "--normals", "given", "-o", str(out)]) == 2
     assert "no normals" in capsys.readouterr().err

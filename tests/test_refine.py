@@ -8,7 +8,7 @@ import curvejax
 from curvejax import examples, metrics
 from curvejax.errors import OptionError
 from curvejax.geometry import vertex_normals
-from curvejax.refine import MIN_FRACTION, STEP_RATIO, largest_move, normal_update, rounds_taken, taken
+from curvejax.refine import MIN_FRACTION, ROUNDS, STEP_RATIO, largest_move, normal_update, rounds_taken, taken
 
 
 def grid(k=6):
@@ -64,8 +64,10 @@ def test_sphere_takes_no_round_and_keeps_the_paper_surface():
     a small fraction of what the paper's solve moved V* by: it is not taken, and the surface is
     the paper's, to the bit."""
     net = examples.sphere(spacing=0.1)
-    one = curvejax.surface(net, spacing=0.1)
-    refined = curvejax.surface(net, spacing=0.1, refine=5)
+    one = curvejax.surface(net, spacing=0.1, refine=0)
+    refined = curvejax.surface(net, spacing=0.1)  # the default: up to ROUNDS rounds
+    assert one.refinement == () and one.options["refine"] == 0
+    assert refined.options["refine"] == ROUNDS
     assert len(refined.refinement) == 2 and rounds_taken(refined.refinement) == 0
     paper, first = refined.refinement
     assert paper == pytest.approx(largest_move(one.initial_vertices, one.vertices, one.faces))
@@ -79,10 +81,10 @@ def test_sphere_takes_no_round_and_keeps_the_paper_surface():
 def test_lilium_refined_is_closer_to_its_reference(shared):
     """The lilium's V* is far from the petal: rounds are taken, and the mean distance to the
     reference (rigidly aligned) falls from 0.73% of its diagonal to under 0.3%, the largest
-    from 6.6% to under 3%."""
+    from 6.6% to under 3%: the default, against the paper's surface (``refine=0``)."""
     net, truth = examples.real_shape("lilium", shared / "data")
-    one = curvejax.surface(net)
-    refined = curvejax.surface(net, refine=5)
+    one = curvejax.surface(net, refine=0)
+    refined = curvejax.surface(net)
     assert rounds_taken(refined.refinement) >= 1
     d0 = metrics.percent_distance(one.vertices, truth.vertices, truth.faces)
     d1 = metrics.percent_distance(refined.vertices, truth.vertices, truth.faces)
@@ -91,6 +93,18 @@ def test_lilium_refined_is_closer_to_its_reference(shared):
     # the curves stay where they are (hard constraints)
     c = refined.constrained
     np.testing.assert_array_equal(refined.vertices[c], one.vertices[c])
+
+
+def test_default_rounds_only_where_they_apply():
+    """``refine=None`` (the default) allows rounds for ours with V*'s weights and none for the
+    baselines or the planar weights, which an explicit number of rounds refuses (below)."""
+    net = examples.sphere(spacing=0.3)
+    assert curvejax.surface(net, spacing=0.3).options["refine"] == ROUNDS
+    for options in (dict(method="biharmonic"), dict(laplacian="planar")):
+        s = curvejax.surface(net, spacing=0.3, **options)
+        assert s.options["refine"] == 0 and s.refinement == ()
+    fn, _ = curvejax.normals_to_vertices(net, spacing=0.3, soft_weight=1.0)
+    assert fn.options["refine"] == 0
 
 
 def test_refine_options_are_checked():
@@ -124,7 +138,8 @@ def test_refined_map_matches_the_surface_and_central_differences(lilium):
     eps = 1e-5
     fd = (loss(n0 + eps * d) - loss(n0 - eps * d)) / (2 * eps)
     assert abs(float(jnp.sum(g * d)) - float(fd)) <= 1e-6 * abs(float(fd))
-    one_shot, _ = curvejax.normals_to_vertices(lilium, spacing=h)
+    one_shot, _ = curvejax.normals_to_vertices(lilium, spacing=h, refine=0)
+    assert one_shot.model.rounds is None
     g0 = jax.grad(lambda n: jnp.sum(w * one_shot(n)))(n0)
     assert float(jnp.linalg.norm(g - g0)) > 0.1 * float(jnp.linalg.norm(g))
     np.testing.assert_allclose(fn.surface(n0).vertices, s.vertices, rtol=0, atol=1e-11)
