@@ -31,7 +31,7 @@ def to_scipy(A) -> sp.csr_matrix:
 class SparseMap:
     """A constant sparse matrix ``M (p,q)`` as a linear map ``x (q,d) -> M x``, its transpose
     ``MT`` stored for the reverse pass: JAX transposes a BCSR product by rebuilding the row
-    indices and scattering, at several times the product's cost
+    indices and scattering, which costs more than the product itself
     (``benchmarks/results/design_measurements.md``)."""
 
     M: jsparse.BCSR

@@ -13,8 +13,8 @@ pattern share one analysis (PARDISO's ``maxfct``), the second matrix costing a n
 factorisation only.
 
 The factoriser is chosen by measurement (``benchmarks/bench_factorize.py``): MKL's PARDISO
-(through pypardiso's MKL, with the settings below) factorises several times faster than
-cholespy and SciPy's SuperLU. MKL exists for x86-64 only; elsewhere cholespy serves. The
+(through pypardiso's MKL, with the settings below) factorises fastest, ahead of cholespy and
+SciPy's SuperLU. MKL exists for x86-64 only; elsewhere cholespy serves. The
 figures: ``benchmarks/results/bench_factorize.md`` and ``benchmarks/results/design_measurements.md``.
 """
 
@@ -235,7 +235,7 @@ class FactoredProduct:
     ``Y -> C^T A^-1 Y``, and ``X -> A^-1 (r + C X)`` for a constant ``r (u,d)`` (or none), on the
     host, registered under ``handle``.
 
-    SciPy's product with three columns is several times faster than XLA's CPU kernel, and its
+    SciPy's product with three columns is faster than XLA's CPU kernel, and its
     transpose, stored, spares the reverse pass JAX's transposition of a sparse product (a
     scatter; figures in ``benchmarks/results/design_measurements.md``). Keep it alive as long as traced
     code may use its handle (it keeps its factor alive).
@@ -329,7 +329,8 @@ def _callback(host, handle, b, rows=None):
 
     On the CPU through ``buffer_callback``, which hands the host XLA's own buffers (the result
     written in place): ``jax.pure_callback`` copies its arguments into new arrays first, which
-    cost an order of magnitude more per call (``benchmarks/results/design_measurements.md``; four calls make a gradient). ``pure_callback`` serves elsewhere (it copies device arrays to the host, where
+    costs more per call (the figures: ``benchmarks/results/design_measurements.md``; four calls
+    make a gradient). ``pure_callback`` serves elsewhere (it copies device arrays to the host, where
     ``buffer_callback`` would hand over device buffers) and where JAX has no ``buffer_callback``.
     """
     shape = lambda b: b.shape[:-2] + (b.shape[-2] if rows is None else rows,) + b.shape[-1:]  # noqa: E731

@@ -14,7 +14,7 @@ restriction and prolongation, a dense solve on the coarsest level) is pure JAX, 
 accelerators and under ``vmap``. With symmetric smoothing the V-cycle is a symmetric positive
 definite operator, so ``P`` is one too, as CG requires.
 
-On Table 1's sphere it takes about thirty times fewer iterations than Jacobi (figures in
+It takes far fewer CG iterations than Jacobi on Table 1's sphere (the counts:
 ``benchmarks/results/design_measurements.md``).
 """
 

@@ -1,0 +1,128 @@
+"""What limits the refinement: the propagated normals ``N*``, measured by swapping them.
+
+    python experiments/refinement_normals.py [--quick] [--out DIR]
+
+A refinement round (``refine.refine_round``) propagates the curves' normals into ``N*`` with the
+current surface's biharmonic operator ``Q = L_s M^-1 L_s`` and normalises them; formula (1) and
+energy (2) then follow ``N*``. On the analytic networks rounds make the surface worse
+(``paper_figs/refinement_rounds.csv``). This script runs six rounds from the paper's surface at
+the default spacing with ``N*`` made in four ways, everything else as in ``refine.py`` (the
+normal part of each update kept), host-side with SciPy's LU:
+
+- ``biharmonic``: ``refine.py``'s propagation, ``Q_ff N_f = -Q_fc N_c``, normalised;
+- ``exact`` (sphere only): the sphere's own normals ``V / |V|`` at the free vertices;
+- ``gauss``: three fixed-point steps of ``Q_ff N_f = -Q_fc N_c + (L_s T)_f`` with
+  ``T = (N . Delta N) N``, the normal part of the field's own Laplacian: energy (2)'s form,
+  with the field's curvature target taken from itself. A sphere's normal field is then an
+  exact fixed point (``Delta n = -(2/R^2) n``), as is any surface's whose mean curvature is
+  constant (``Delta n = -2 grad H - |A|^2 n``);
+- ``gauss-far``: ``gauss`` with ``T = 0`` within two rings of the curves, where the field's
+  Laplacian is largest (the curves' normals need not join smoothly);
+- ``gauss-clip``: ``gauss`` with ``N . Delta N`` (``-|grad N|^2`` for a unit field, so at most
+  0) clipped to ``[its 5th percentile, 0]``, which bounds those outliers instead;
+- ``gauss-ext``: ``gauss`` with ``N . Delta N`` within two rings of the curves replaced by the
+  harmonic extension of its values farther in (a control: exact on the sphere, like ``gauss``).
+
+Writes DIR/refinement_normals.csv: network, variant, round (0: the paper's surface), RMS and
+max distance to the truth in % of its diagonal, the largest move of the round in mean edge
+lengths (round 0: the paper's step from ``V*``). ``--quick``: sphere, torus and spot only.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spl
+
+from curvejax.curvature import targets_from_hvec, mean_curvature_vectors
+from curvejax.operators import LaplacianPattern, laplacian_and_areas
+from curvejax.pipeline import Problem, _evaluate, build_model, discretize
+from curvejax.propagate import biharmonic_matrix
+from curvejax.solvers import fixed_blocks
+from curvejax.refine import largest_move, normal_update
+from _experiment import ANALYTIC, arguments, print_rows, with_truth, write_csv
+
+VARIANTS = ("biharmonic", "exact", "gauss", "gauss-far", "gauss-clip", "gauss-ext")
+ROUNDS, STEPS, RINGS, PERCENTILE = 6, 3, 2, 5
+
+
+def unit(X):
+    return X / np.linalg.norm(X, axis=1, keepdims=True)
+
+
+def near_curves(F, n, c, rings):
+    """``(n,)``: the vertices within ``rings`` edges of the constrained ones ``0..c-1``."""
+    A = sp.csr_matrix((np.ones(F.size), (F.ravel(), np.roll(F, 1, 1).ravel())), shape=(n, n))
+    near = np.arange(n) < c
+    for _ in range(rings):
+        near |= (A + A.T) @ near > 0
+    return near
+
+
+def propagated(variant, V, N_c, L, M, lu, Q_fc, c, near):
+    """``N* (n,3)`` on the surface ``V`` by ``variant`` (module docstring)."""
+    N = unit(np.vstack([N_c, lu.solve(-(Q_fc @ N_c))]))
+    if variant == "exact":
+        N[c:] = unit(V[c:])
+    for _ in range(STEPS if variant.startswith("gauss") else 0):
+        D = (L @ N) / M[:, None]
+        e = np.sum(D * N, 1)
+        if variant == "gauss-clip":
+            e = np.clip(e, np.percentile(e, PERCENTILE), 0.0)
+        if variant == "gauss-ext":
+            Ln = sp.csr_matrix(L)[near]
+            e[near] = spl.spsolve(Ln[:, near].tocsc(), -(Ln[:, ~near] @ e[~near]))
+        T = e[:, None] * N
+        if variant == "gauss-far":
+            T[near] = 0.0
+        N = unit(np.vstack([N_c, lu.solve(-(Q_fc @ N_c) + (L @ T)[c:])]))
+    return N
+
+
+def one_round(variant, V, problem, N_c, pattern, rim, near):
+    F, n, c = problem.F, problem.n, len(problem.X_c)
+    L, M = laplacian_and_areas(V[F], F, n, pattern)
+    Q_ff, Q_fc = fixed_blocks(biharmonic_matrix(L, M), c)
+    lu = spl.splu(Q_ff.tocsc())
+    N = propagated(variant, V, N_c, L, M, lu, Q_fc, c, near)
+    hvec = np.asarray(mean_curvature_vectors(V, N, F, M, n))
+    H = np.asarray(targets_from_hvec(hvec, N, "signed", rim))
+    X = np.vstack([problem.X_c, lu.solve(-(Q_fc @ problem.X_c) - (L @ H)[c:])])
+    return normal_update(V, X, F)
+
+
+def rows_for(name, net, distance):
+    problem = Problem.of(discretize(net))
+    F, n, c = problem.F, problem.n, len(problem.X_c)
+    model, _ = build_model(problem)
+    V0, _, V_star, _, _ = _evaluate(model, net.normals, {}, problem)
+    N_c = unit(np.asarray(problem.S @ net.normals))
+    pattern = LaplacianPattern.of(F, n)
+    rim, near = pattern.open_boundary(), near_curves(F, n, c, RINGS)
+    rows = []
+    for variant in VARIANTS:
+        if variant == "exact" and name != "sphere":
+            continue
+        V, move = V0, largest_move(V_star, V0, F)
+        for k in range(ROUNDS + 1):
+            if k:
+                X = one_round(variant, V, problem, N_c, pattern, rim, near)
+                V, move = X, largest_move(V, X, F)
+            d = distance(V)
+            rows.append(dict(network=name, variant=variant, round=k, rms=float(np.sqrt(np.mean(d**2))),
+                             max=float(d.max()), move=move))
+    return rows
+
+
+def run(quick: bool, out):
+    from curvejax import examples
+
+    names = ("sphere", "torus", "spot") if quick else ANALYTIC + examples.REAL_SHAPES
+    rows = [r for name, (net, d) in with_truth(names).items() for r in rows_for(name, net, d)]
+    write_csv(out / "refinement_normals.csv", rows)
+    return rows
+
+
+if __name__ == "__main__":
+    args = arguments(__doc__)
+    print_rows(run(args.quick, args.out))
