@@ -26,7 +26,7 @@ import scipy.sparse.linalg as sla
 import curvejax
 from curvejax import examples
 from curvejax.operators import laplacian_and_areas
-from curvejax.pipeline import Problem
+from curvejax.model import Problem
 from curvejax.propagate import biharmonic_matrix
 from curvejax.solvers import direct, fixed_blocks
 

@@ -38,7 +38,7 @@ import numpy as np
 import curvejax
 from curvejax import examples
 from curvejax.calibrate import Fit
-from curvejax.pipeline import vertices_from_normals
+from curvejax.model import vertices_from_normals
 from curvejax.solvers.direct import host_calls
 
 BATCH = 16

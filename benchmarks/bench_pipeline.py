@@ -37,7 +37,7 @@ from tqdm import tqdm
 
 import curvejax
 from curvejax import examples
-from curvejax.pipeline import Problem, build_model, discretize, vertices_from_normals
+from curvejax.model import Problem, build_model, discretize, vertices_from_normals
 
 # the experiments' rule for default output folders (a quick run never replaces committed results)
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "experiments"))
@@ -120,7 +120,7 @@ def _cg_against_direct(net, runs) -> dict:
     problem = Problem.of(discretize(net))
     out = {}
     for backend in ("direct", "cg"):
-        model, _ = build_model(problem, solver=backend, many_solves=True)
+        model, _ = build_model(problem, curvejax.Options(solver=backend), many_solves=True)
         n0 = jnp.asarray(net.normals)
         # the model is an argument, not a closed-over constant that XLA would fold at compile time
         fn = lambda: vertices_from_normals(model, n0)  # noqa: E731

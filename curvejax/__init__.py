@@ -12,7 +12,11 @@ child processes inherit), so that ``import curvejax`` itself stays light. Turnin
 afterwards makes curvejax's functions raise :class:`~curvejax.errors.OptionError`.
 
 The names below are imported on first use (PEP 562), so the command line's ``--help`` pays for
-no JAX import.
+no JAX import. Besides the user API (``surface``, ``surface_mesh``, ``normals_to_vertices``,
+their :class:`Options` and the solvers ``Direct`` and ``CG``) they include the method's middle
+layer (``model.py``: ``discretize``, ``Problem``, ``build_model``, ``Model`` and the JAX stages
+``propagated_normals``, ``target_curvature_vectors``, ``optimal_vertices``,
+``vertices_from_normals``), for research use.
 """
 
 import importlib
@@ -29,8 +33,14 @@ else:
 _EXPORTS = {
     "read_mesh": "io", "read_net": "io", "write_mesh": "io", "write_net": "io",
     "Curve": "network", "CurveNetwork": "network",
-    "Surface": "pipeline", "NormalsToVertices": "pipeline", "discretize": "pipeline",
+    "Surface": "pipeline", "NormalsToVertices": "pipeline",
     "normals_to_vertices": "pipeline", "surface": "pipeline", "surface_mesh": "pipeline",
+    "Options": "options", "Direct": "solvers", "CG": "solvers",
+    # the middle layer (model.py), for research use
+    "Discretization": "model", "discretize": "model", "Problem": "model", "Model": "model",
+    "build_model": "model", "propagated_normals": "model", "target_curvature_vectors": "model",
+    "optimal_vertices": "model", "vertices_from_normals": "model", "evaluate": "model",
+    "solve_problem": "model",
     "sensitivity": "jacobians",
     "CalibrationResult": "calibrate", "calibrate_normals": "calibrate",
     "read_network": "io", "read_rawnet": "sensors", "read_sensors": "sensors",
@@ -47,7 +57,9 @@ __all__ = [
     "Surface", "NormalsToVertices", "sensitivity", "calibrate_normals", "CalibrationResult",
     "sensors", "read_network", "read_rawnet", "read_sensors", "SensorsToVertices", "calibrate_sensors",
     "Polylines", "read_polylines", "write_polylines", "InferenceResult", "infer_normals",
-    "initial_normals",
+    "initial_normals", "Options", "Direct", "CG", "Discretization", "Problem", "Model", "build_model",
+    "propagated_normals", "target_curvature_vectors", "optimal_vertices", "vertices_from_normals",
+    "evaluate", "solve_problem",
 ]
 __version__ = "0.1.0"
 

@@ -5,7 +5,7 @@ transposes cost far more than the operations: a slice becomes a pad of the whole
 broadcast becomes a reduction (which XLA's CPU backend hands to YNNPACK, slow at a length-3
 axis), a sparse product becomes a scatter; and a host callback has no transpose at all. For the
 kernels that the map from normals to vertices spends its time in, the tangent map and its
-transpose are therefore written out (``geometry.normalize``, ``curvature.curvature_targets_on``,
+transpose are therefore written out (``geometry.normalize``, ``curvature.targets_from_normals``,
 ``solvers.DirectProduct.apply``), both as forward computations, and joined by :func:`linear_map`.
 """
 

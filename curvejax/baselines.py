@@ -32,18 +32,14 @@ import scipy.sparse.linalg as spla
 
 from .errors import OptionError, SolveError
 from .operators import LaplacianPattern, laplacian_and_areas
+from .options import BASELINES, check_choice
 from .propagate import biharmonic_matrix
 from .solvers import CG, Direct, fixed_blocks, known_first, min_quad_with_fixed, solver_of
 
-BASELINES = ("biharmonic", "triharmonic", "method4")
-#: Peers that make their own mesh from the network's oriented samples (:func:`poisson`).
-PEERS = ("poisson",)
 #: Screened Poisson's octree depth and point (screening) weight, chosen by the sweep of
 #: ``experiments/realshapes.py`` (``paper_figs/realshapes_poisson_sweep.csv``; README).
 POISSON_DEPTH = 9
 POISSON_POINT_WEIGHT = 4.0
-#: Baselines solved on the host (SciPy) after the curvature, outside the JAX map of the normals.
-HOST_BASELINES = ("method4",)
 #: ``Delta v = b1`` is imposed at a curve vertex only when at least this many of its neighbours
 #: are free (see :func:`method4`).
 MIN_FREE_NEIGHBOURS = 4
@@ -57,8 +53,7 @@ def baseline_matrices(method: str, L: sp.spmatrix, M: np.ndarray, biharmonic: sp
     ``"method4"`` shares the biharmonic operator here; its curvature constraints are added by
     :func:`method4`."""
     powers = {"biharmonic": 2, "triharmonic": 3, "method4": 2}
-    if method not in powers:
-        raise OptionError(f"unknown baseline {method!r}; choose one of {', '.join(map(repr, BASELINES))}")
+    check_choice("baseline", method, BASELINES)
     n = L.shape[0]
     if powers[method] == 2 and biharmonic is not None:
         return biharmonic, sp.csr_matrix((n, n))

@@ -44,18 +44,15 @@ from .errors import OptionError
 from .geometry import cross, dot, scale, tangent_basis
 from .metrics import point_mesh_distance
 from .network import CurveNetwork
-from .pipeline import Model, NormalsToVertices, Surface, vertices_from_normals
+from .model import Model, vertices_from_normals
+from .options import check_choice
+from .pipeline import NormalsToVertices, Surface
 from .jacobians import normals_map, rotate
 from .solvers import raised_as_solve_error
 
 #: Optimisers by name: optimistix's minimisers (``rtol``, ``atol`` on the step and the loss).
 OPTIMIZERS = {"lbfgs": optx.LBFGS, "bfgs": optx.BFGS}
 
-
-def check_optimizer(name: str):
-    """Raise :class:`OptionError` unless ``name`` is one of :data:`OPTIMIZERS`."""
-    if name not in OPTIMIZERS:
-        raise OptionError(f"unknown optimizer {name!r}; choose one of {', '.join(map(repr, OPTIMIZERS))}")
 #: Triangles each target point may be nearest to (see the module docstring).
 CANDIDATES = 8
 #: Stop when a step changes the unknowns (radians) and the loss (in units of the spacing
@@ -322,7 +319,7 @@ def calibrate_normals(net: CurveNetwork, target_points, spacing: float | None = 
     ``callback(step, loss)`` is called after every step taken (``step`` from 1, ``loss`` the
     ``E`` of ``history[step - 1]``). Either makes the compiled loop call the host once a step.
     """
-    check_optimizer(optimizer)
+    check_choice("optimizer", optimizer, OPTIMIZERS)
     if not (isinstance(steps, (int, np.integer)) and steps >= 1):
         raise OptionError(f"steps must be a positive integer; got {steps!r}")
     if verbose:

@@ -21,6 +21,7 @@ import warnings
 from pathlib import Path
 
 from .errors import CurvejaxError, FormatError, OptionError
+from .options import ROUNDS, Options
 
 EXAMPLES = ("sphere", "torus")
 
@@ -37,9 +38,8 @@ Surface a network of 3D curves carrying normals into a triangle mesh (Stanko et 
 --example sphere|torus replaces IN.net with a built-in network. Bad input prints one line
 "error: ..." and exits with status 2, writing no output."""
 
-# The choices and defaults of the surface options, written out here so that the parser needs no
-# JAX import; tests/test_cli_help.py checks them against the library's (pipeline.METHODS,
-# pipeline.DEFAULTS, ...).
+# The choices of the surface options with their help, written out here; tests/test_cli_help.py
+# checks them against the library's (options.METHODS, ...). The defaults are Options()'s.
 METHOD_HELP = {
     "ours": "energy (2) with formula (1)'s curvature from the propagated normals (the paper's method)",
     "biharmonic": "the propagated V* itself (Section 4.2 baseline)",
@@ -73,8 +73,9 @@ NORMALS_HELP = {
     "initial": "inferred from the curves alone, with no optimisation",
 }
 NORMALS_DEFAULT = "auto"
-SURFACE_DEFAULTS = dict(method="ours", solver="auto", laplacian="initial", curvature="signed",
-                        energy="area", refine=None)
+#: The defaults of ``curvejax surface``: :class:`~curvejax.options.Options`'s (a module without
+#: JAX, so that the parser stays light).
+SURFACE_DEFAULTS = Options().as_dict()
 
 
 def _choice_help(what: str, choices: dict, default: str) -> str:
@@ -303,7 +304,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help=_choice_help("what to solve", METHOD_HELP, d["method"]))
     p.add_argument("--solver", choices=tuple(SOLVER_HELP), default=d["solver"],
                    help=_choice_help("linear solver", SOLVER_HELP, d["solver"]))
-    p.add_argument("--soft-weight", type=float, default=None,
+    p.add_argument("--soft-weight", type=float, default=d["soft_weight"],
                    help="soft curve constraints with this weight (Section 4.5); default hard")
     p.add_argument("--laplacian", choices=tuple(LAPLACIAN_HELP), default=d["laplacian"],
                    help=_choice_help("weights of energy (2) and of N*'s propagation", LAPLACIAN_HELP,
@@ -317,7 +318,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="at most this many refinement rounds after the paper's solve, each taking "
                         "the metric, N* and formula (1) from the current surface; they stop once "
                         "a round's step is out of proportion to the one before (0: the paper's "
-                        "surface; default: 5 where they apply, method ours with laplacian "
+                        f"surface; default: {ROUNDS} where they apply, method ours with laplacian "
                         "initial, none elsewhere)")
     p.add_argument("--stats", help="write sizes, timings and options to this .json file")
     p.add_argument("--render", help="write a picture of the surface to this .png file")

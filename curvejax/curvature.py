@@ -44,11 +44,9 @@ import numpy as np
 from jax.custom_derivatives import SymbolicZero
 
 from .autodiff import linear_map
-from .errors import OptionError
 from .geometry import cross, dot, norm, normalize, project_out, scale
 from .operators import LaplacianPattern, cotangent_laplacian, voronoi_areas
-
-CURVATURES = ("signed", "norm")
+from .options import CURVATURES, check_choice
 
 
 @partial(jax.jit, static_argnames=("n",))
@@ -90,36 +88,36 @@ def _corner_sum(E: jax.Array, M: jax.Array, F: jax.Array, n: int) -> jax.Array:
     return jax.ops.segment_sum(contrib.reshape(-1, 3), F.ravel(), num_segments=n)
 
 
-def curvature_targets(hvec: jax.Array, N: jax.Array, curvature: str, rim: jax.Array) -> jax.Array:
-    """``H (n,3)``, the mean curvature vectors energy (2) aims for: ``h n*`` with the scalar
-    ``h`` of ``curvature``, and ``hvec`` itself on the open-boundary vertices ``rim (n,)``."""
-    return _targets(hvec, scalar_curvature(hvec, N, curvature), N, rim)
+def targets_from_hvec(hvec: jax.Array, N: jax.Array, curvature: str, rim: jax.Array) -> jax.Array:
+    """``H (n,3)``, the mean curvature vectors energy (2) aims for, from formula (1)'s ``hvec
+    (n,3)`` and unit normals ``N (n,3)``: ``h n*`` with the scalar ``h`` of ``curvature``, and
+    ``hvec`` itself on the open-boundary vertices ``rim (n,)``."""
+    return _targets_from_h(hvec, scalar_curvature(hvec, N, curvature), N, rim)
 
 
-def _targets(hvec, h, N, rim):
+def _targets_from_h(hvec, h, N, rim):
+    """``H (n,3)`` from ``hvec (n,3)`` and its scalar ``h (n,)`` already taken."""
     return jnp.where(rim[:, None], hvec, scale(h, N))
 
 
 def scalar_curvature(hvec: jax.Array, N: jax.Array, curvature: str) -> jax.Array:
     """``h (n,)`` from ``hvec (n,3)`` and normals ``N (n,3)``: signed ``hvec . n`` or ``|hvec|``."""
-    if curvature == "signed":
-        return dot(hvec, N)
-    if curvature == "norm":
-        return norm(hvec)
-    raise OptionError(f"unknown curvature {curvature!r}; choose one of {CURVATURES}")
+    check_choice("curvature", curvature, CURVATURES)
+    return dot(hvec, N) if curvature == "signed" else norm(hvec)
 
 
 @partial(jax.custom_jvp, nondiff_argnums=(4,))
-def curvature_targets_on(E: jax.Array, N: jax.Array, F: jax.Array, rim: jax.Array,
+def targets_from_normals(E: jax.Array, N: jax.Array, F: jax.Array, rim: jax.Array,
                          curvature: str) -> jax.Array:
-    """``H (n,3)``: :func:`curvature_targets` of formula (1) on ``E = opposite_edges(V, F, A)``
-    with unit normals ``N (n,3)``, as a function of ``N`` whose derivative is written out
-    (``autodiff.py``): a VJP by JAX's own rules cost over twice the forward pass, YNNPACK's
-    reductions over the length-3 axis most of it (``benchmarks/results/design_measurements.md``). Differentiable in ``N`` only."""
-    return _targets_forward(E, N, F, rim, curvature)[-1]
+    """``H (n,3)``: :func:`targets_from_hvec` of formula (1)'s ``hvec`` on ``E =
+    opposite_edges(V, F, A) (m,3,3)`` with unit normals ``N (n,3)``, as a function of ``N``
+    whose derivative is written out (``autodiff.py``): a VJP by JAX's own rules cost over twice
+    the forward pass, YNNPACK's reductions over the length-3 axis most of it
+    (``benchmarks/results/design_measurements.md``). Differentiable in ``N`` only."""
+    return _targets_and_intermediates(E, N, F, rim, curvature)[-1]
 
 
-def _targets_forward(E, N, F, rim, curvature):
+def _targets_and_intermediates(E, N, F, rim, curvature):
     """``(inv, M, hvec, h, H)``: the faces' ``1 / |n* + n*_i + n*_{i+1}|`` and unit average normals
     ``M (m,3)``, formula (1)'s ``hvec``, its scalar ``h`` and the targets ``H``."""
     s = _face_sums(N, F)
@@ -127,10 +125,10 @@ def _targets_forward(E, N, F, rim, curvature):
     M = scale(inv, s)
     hvec = _corner_sum(E, M, F, N.shape[0])
     h = scalar_curvature(hvec, N, curvature)
-    return inv, M, hvec, h, _targets(hvec, h, N, rim)
+    return inv, M, hvec, h, _targets_from_h(hvec, h, N, rim)
 
 
-def _curvature_targets_jvp(curvature, primals, tangents):
+def _targets_from_normals_jvp(curvature, primals, tangents):
     E, N, F, rim = primals
     if not all(isinstance(t, SymbolicZero) for t in (tangents[0], tangents[2], tangents[3])):
         raise NotImplementedError("curvature targets are differentiable in the normals only, "
@@ -139,7 +137,7 @@ def _curvature_targets_jvp(curvature, primals, tangents):
     if isinstance(dN, SymbolicZero):
         dN = jnp.zeros_like(N)
     n, signed = N.shape[0], curvature == "signed"
-    inv, M, hvec, h, H = _targets_forward(E, N, F, rim, curvature)
+    inv, M, hvec, h, H = _targets_and_intermediates(E, N, F, rim, curvature)
     inner = ~rim[:, None]
     safe_h = jnp.where(h > 0, h, 1.0)
 
@@ -169,7 +167,7 @@ def _curvature_targets_jvp(curvature, primals, tangents):
     return H, linear_map(tangent, transpose, dN, n)
 
 
-curvature_targets_on.defjvp(_curvature_targets_jvp, symbolic_zeros=True)
+targets_from_normals.defjvp(_targets_from_normals_jvp, symbolic_zeros=True)
 
 
 def cotan_mean_curvature_vectors(V, F) -> jax.Array:

@@ -39,11 +39,9 @@ import jax.numpy as jnp
 import numpy as np
 import scipy.sparse as sp
 
-from .errors import OptionError
 from .operators import scale_rows, sorted_symmetric
+from .options import ENERGIES, check_choice
 from .solvers import FixedQuadratic, SolvedProduct
-
-ENERGIES = ("area", "uniform")
 
 
 @jax.tree_util.register_dataclass
@@ -62,17 +60,16 @@ def energy_matrices(L: sp.spmatrix, M: np.ndarray, energy: str, components: np.n
     """``(Q (n,n), G (n,n), d (n,))`` of the energy (see the module docstring), ``Q = L diag(d) L``;
     ``components (n,)`` labels the mesh's connected components (None: one); ``biharmonic``:
     ``L M^-1 L`` (``propagate.biharmonic_matrix``) when the caller has it, the area energy's ``Q``."""
+    check_choice("energy", energy, ENERGIES)
     L = sp.csr_matrix(L)
     if energy == "area" and biharmonic is not None:
         return biharmonic, L, 1.0 / M
     if energy == "area":
         d = 1.0 / M
-    elif energy == "uniform":
+    else:  # "uniform"
         labels = np.zeros(len(M), np.int64) if components is None else components
         # abar is constant on each component, where L is a block: Q stays symmetric.
         d = (np.bincount(labels, M) / np.bincount(labels))[labels] / M**2
-    else:
-        raise OptionError(f"unknown energy {energy!r}; choose one of {ENERGIES}")
     # L is symmetric: G = L diag(d M) = (diag(d M) L)^T, L for the area energy, abar L M^-1 else
     G = scale_rows(L, d * M).T.tocsr()
     return sorted_symmetric(G @ scale_rows(L, 1.0 / M)), G, d
@@ -83,11 +80,9 @@ def soft_weights(X_c: np.ndarray, curve_edges: np.ndarray, k: int, soft_weight: 
     """``w' l (c,)``: the soft penalty of each curve vertex (0 for the ``k`` hard nodes).
 
     ``curve_edges (e,2)`` are the edges along the resampled curves between vertices of ``X_c``;
-    ``area``: the area ``S`` of ``V*``, or ``(c,)`` that of each curve vertex's component.
+    ``area``: the area ``S`` of ``V*``, or ``(c,)`` that of each curve vertex's component;
+    ``soft_weight`` the dimensionless ``w > 0`` (``options.Options`` checks it).
     """
-    if not (np.isfinite(soft_weight) and soft_weight > 0):
-        raise OptionError(f"soft_weight must be a positive number (or None for hard constraints); "
-                          f"got {soft_weight}")
     length = np.linalg.norm(X_c[curve_edges[:, 0]] - X_c[curve_edges[:, 1]], axis=1)
     l = 0.5 * (np.bincount(curve_edges[:, 0], length, len(X_c))
                + np.bincount(curve_edges[:, 1], length, len(X_c)))

@@ -120,7 +120,7 @@ def read_net(path) -> CurveNetwork:
                         np.array(curve_lines, dtype=np.int64),
                         rows[-1][0] if _ends_unterminated(path) else None)
     # a cut between two indices can leave a valid-looking curve that stops short: errors then
-    # say so (CurveNetwork.locate), and so does a warning of pipeline.discretize
+    # say so (CurveNetwork.locate), and so does a warning of model.discretize
     return CurveNetwork(xyzn[:, :3], xyzn[:, 3:], tuple(curves), source=name, lines=lines)
 
 

@@ -1,7 +1,7 @@
 """Sensitivities of the surface to its input normals: the derivative of the output vertices
 with respect to a rotation of one input normal.
 
-The map from input normals to output vertices (``pipeline.vertices_from_normals``) is a JAX
+The map from input normals to output vertices (``model.vertices_from_normals``) is a JAX
 function, so its derivatives are exact (up to the solves' tolerance): a JVP costs one more
 back-substitution per solve, with the factors made once in ``build_model``.
 
@@ -26,7 +26,8 @@ import numpy as np
 
 from .errors import OptionError
 from .network import CurveNetwork
-from .pipeline import NormalsToVertices, normals_to_vertices, vertices_from_normals
+from .model import vertices_from_normals
+from .pipeline import NormalsToVertices, normals_to_vertices
 from .solvers import raised_as_solve_error
 
 #: Below this squared angle Rodrigues' coefficients are their Taylor series (exact to 1e-18).
@@ -54,7 +55,7 @@ def rotate(N: jax.Array, omega: jax.Array) -> jax.Array:
 @jax.jit
 def rotation_jacobian(model, normals: jax.Array, k: jax.Array) -> jax.Array:
     """``J (n,3,3)``: ``d vertices / d ω`` for a rotation ``ω`` of input normal ``k`` (module
-    docstring), at the input normals ``normals (P,3)``, for the ``pipeline.Model`` ``model``.
+    docstring), at the input normals ``normals (P,3)``, for the ``model.Model`` ``model``.
 
     Forward mode (``jax.jacfwd``): three JVPs, batched into one solve with three times the
     right-hand sides. ``k`` is traced, so every normal shares one compilation.

@@ -55,13 +55,15 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
-from .calibrate import OPTIMIZERS, TOL, check_optimizer
-from .curvature import curvature_targets_on
+from .calibrate import OPTIMIZERS, TOL
+from .curvature import targets_from_normals
 from .errors import OptionError
 from .geometry import dot, tangent_basis, vertex_normals_jax
 from .network import CurveNetwork
 from .operators import cotangents, voronoi_areas
-from .pipeline import Model, NormalsToVertices, propagated_normals, vertices_from_normals
+from .model import Model, propagated_normals, vertices_from_normals
+from .options import check_choice
+from .pipeline import NormalsToVertices
 from .jacobians import normals_map, rotate
 
 #: The objectives :func:`infer_normals` can minimise (module docstring).
@@ -335,6 +337,7 @@ def _laplacian_times(V: jax.Array, F: jax.Array, X: jax.Array) -> jax.Array:
 def objective_value(objective: str, model: Model, normals: jax.Array) -> jax.Array:
     """The fairness ``objective`` (module docstring; one of :data:`OBJECTIVES`) of the surface
     of the input normals ``normals (P,3)`` under ``model``; a scalar."""
+    check_choice("objective", objective, OBJECTIVES)
     V = vertices_from_normals(model, normals)
     F = model.F
     n = V.shape[0]
@@ -344,19 +347,18 @@ def objective_value(objective: str, model: Model, normals: jax.Array) -> jax.Arr
         if objective == "normals":
             d = vertex_normals_jax(V, F) - N_star
             return jnp.sum(keep * model.A_star * jnp.sum(d * d, -1))
-        H = curvature_targets_on(model.E_star, N_star, F, model.rim, model.curvature)
+        H = targets_from_normals(model.E_star, N_star, F, model.rim, model.curvature)
         r = -_laplacian_times(model.V_star, F, V) / model.A_star[:, None] - H
         return jnp.sum(keep * model.A_star * jnp.sum(r * r, -1))
     A = voronoi_areas(V[F], F, n)
     hvec = -_laplacian_times(V, F, V) / A[:, None]
     if objective == "curvature":
         return jnp.sum(keep * A * jnp.sum(hvec * hvec, -1))
-    if objective == "mvc":
-        h = jnp.sum(hvec * vertex_normals_jax(V, F), -1)
-        w = 0.5 * cotangents(V[F])
-        i, j = F[:, [1, 2, 0]], F[:, [2, 0, 1]]
-        return jnp.sum(w * keep[i] * keep[j] * (h[i] - h[j]) ** 2)
-    raise OptionError(f"unknown objective {objective!r}; choose one of {', '.join(OBJECTIVES)}")
+    # "mvc"
+    h = jnp.sum(hvec * vertex_normals_jax(V, F), -1)
+    w = 0.5 * cotangents(V[F])
+    i, j = F[:, [1, 2, 0]], F[:, [2, 0, 1]]
+    return jnp.sum(w * keep[i] * keep[j] * (h[i] - h[j]) ** 2)
 
 
 @jax.tree_util.register_dataclass
@@ -426,9 +428,8 @@ def infer_normals(net, objective: str = "normals", steps: int = INFER_STEPS, spa
     (``frames``). ``prior``: the weight of ``mean((u, c)^2)`` added to the objective (over its
     starting value), which keeps the normals near the start. ``spacing`` and ``options`` as for
     :func:`curvejax.surface`; ``fn`` reuses a map built on the same points and curves."""
-    if objective not in OBJECTIVES:
-        raise OptionError(f"unknown objective {objective!r}; choose one of {', '.join(OBJECTIVES)}")
-    check_optimizer(optimizer)
+    check_choice("objective", objective, OBJECTIVES)
+    check_choice("optimizer", optimizer, OPTIMIZERS)
     if not (isinstance(steps, (int, np.integer)) and steps >= 0):
         raise OptionError(f"steps must be a non-negative integer; got {steps!r}")
     fr = frames(net, start)

@@ -32,14 +32,11 @@ import jax.numpy as jnp
 import numpy as np
 from jax.experimental import sparse as jsparse
 
-from .curvature import curvature_targets, mean_curvature_vectors_on, opposite_edges
+from .curvature import mean_curvature_vectors_on, opposite_edges, targets_from_hvec
 from .errors import SolveError
 from .geometry import dot, normalize, vertex_normals, vertex_normals_jax
 from .operators import _laplacian_values, voronoi_areas
 
-#: The rounds allowed by default (``surface(refine=None)``); the stopping rule (:func:`taken`)
-#: ends them sooner where they stop helping.
-ROUNDS = 5
 #: A round whose step (largest vertex move) is below this fraction of the step before it is not
 #: taken: the iteration was already at its fixed point to the method's accuracy (the ratios that
 #: set it: ``experiments/refinement.py``, ``paper_figs/refinement.md``).
@@ -184,7 +181,7 @@ def refine_round(r: Rounds, V: jax.Array, N_c: jax.Array):
 
     N = normalize(jnp.concatenate([N_c, solve(-Q(known(N_c))[c:])]))
     hvec = mean_curvature_vectors_on(opposite_edges(V, r.F, M), N, r.F, n)
-    H = curvature_targets(hvec, N, r.curvature, r.rim)
+    H = targets_from_hvec(hvec, N, r.curvature, r.rim)
     X = jnp.concatenate([r.X_c, solve(-Q(known(r.X_c))[c:] - (L @ H)[c:])])
     nv = vertex_normals_jax(V, r.F)
     return V + dot(X - V, nv)[:, None] * nv, N, dot(H, N)

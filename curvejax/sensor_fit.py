@@ -14,12 +14,14 @@ import optimistix as optx
 from scipy.spatial.transform import Rotation
 
 from .calibrate import TOL, fit_loss, nearest_faces
-from .curvature import curvature_targets, mean_curvature_vectors_on, opposite_edges
+from .curvature import mean_curvature_vectors_on, opposite_edges, targets_from_hvec
 from .errors import OptionError
 from .operators import LaplacianPattern, laplacian_and_areas
 from .sparse import SparseMap
 from .network import CurveNetwork
-from .pipeline import DEFAULTS, Problem, Surface, normals_to_vertices, propagated_normals, surface
+from .model import Problem, propagated_normals
+from .options import Options
+from .pipeline import Surface, normals_to_vertices, surface
 from .propagate import biharmonic_matrix, propagate
 from .jacobians import rotate
 from .sensors import SensorCurve, Sensors, TangentIntegration, integrate
@@ -47,13 +49,13 @@ class SensorsToVertices:
 
     def __init__(self, sensors: Sensors, spacing: float | None = None, rule: str = "auto",
                  origin=(0.0, 0.0, 0.0), **options):
-        options = {**DEFAULTS, **options}
-        if options["method"] != "ours" or options["energy"] != "area" or options["soft_weight"] is not None:
+        checked = Options(**options)
+        if checked.method != "ours" or checked.energy != "area" or checked.soft_weight is not None:
             raise OptionError("the surface as a function of sensor data needs method='ours', "
                               "energy='area' and hard constraints (soft_weight=None)")
         if rule == "auto":
             rule = integrate(sensors, "auto").rule
-        self.integration = TangentIntegration(sensors, rule, origin, solver=options["solver"])
+        self.integration = TangentIntegration(sensors, rule, origin, solver=checked.solver)
         self.sensors = sensors
         self.t0, self.n0 = jnp.asarray(sensors.tangents), jnp.asarray(sensors.normals)
         X0 = np.asarray(self.integration.positions(self.t0))
@@ -65,7 +67,7 @@ class SensorsToVertices:
         c = len(problem.X_c)
         L1, M1 = laplacian_and_areas(problem.corners, problem.F, problem.n,
                                      LaplacianPattern.of(problem.F, problem.n))
-        self._interpolant = min_quad_with_fixed(biharmonic_matrix(L1, M1), c, solver_of(options["solver"]),
+        self._interpolant = min_quad_with_fixed(biharmonic_matrix(L1, M1), c, solver_of(checked.solver),
                                                 many_solves=True).interpolant()
         self._S = SparseMap.of(disc.resampling.S)
 
@@ -80,7 +82,7 @@ class SensorsToVertices:
         N_star = propagated_normals(model, self.sensors.network_normals(jnp.asarray(normals)))
         E = opposite_edges(V_star, model.F, model.A_star)
         hvec = mean_curvature_vectors_on(E, N_star, model.F, N_star.shape[0])
-        H = curvature_targets(hvec, N_star, model.curvature, model.rim)
+        H = targets_from_hvec(hvec, N_star, model.curvature, model.rim)
         # hard constraints, area energy: V_U = A^-1 (-Q_UK X_c - G_U H) with A = Q_UU, and the
         # model's solve holds -Q_UK X_c0; the normals' interpolant is A^-1 (-Q_UK) itself
         V_U = model.energy.solution.apply(H) + model.normals.apply(X_c - model.X_c)

@@ -30,7 +30,7 @@ import curvejax
 from curvejax import examples
 from curvejax.errors import CurvejaxError
 from curvejax.operators import laplacian_and_areas
-from curvejax.pipeline import Problem, _evaluate, build_model, discretize
+from curvejax.model import Problem, build_model, discretize, evaluate
 from curvejax.refine import largest_move, normal_update, rounds_taken
 from _experiment import ANALYTIC, arguments, print_rows, with_truth, write_csv
 
@@ -66,10 +66,10 @@ def rounds(name, net, distance) -> list[dict]:
     rows = []
     for update in ("full", "normal"):
         model, _ = build_model(problem)
-        V = _evaluate(model, net.normals, {}, problem)[0]
+        V = evaluate(model, net.normals, {}, problem)[0]
         for k in range(1, ROUNDS + 1):
             model, _ = build_model(problem, initial=V)
-            X = _evaluate(model, net.normals, {}, problem)[0]
+            X = evaluate(model, net.normals, {}, problem)[0]
             if update == "normal":
                 X = normal_update(V, X, F)
             L, _ = laplacian_and_areas(X[F], F, n)

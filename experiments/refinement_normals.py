@@ -34,9 +34,9 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spl
 
-from curvejax.curvature import targets_from_hvec, mean_curvature_vectors
+from curvejax.curvature import mean_curvature_vectors, targets_from_hvec
 from curvejax.operators import LaplacianPattern, laplacian_and_areas
-from curvejax.pipeline import Problem, _evaluate, build_model, discretize
+from curvejax.model import Problem, build_model, discretize, evaluate
 from curvejax.propagate import biharmonic_matrix
 from curvejax.solvers import fixed_blocks
 from curvejax.refine import largest_move, normal_update
@@ -95,7 +95,7 @@ def rows_for(name, net, distance):
     problem = Problem.of(discretize(net))
     F, n, c = problem.F, problem.n, len(problem.X_c)
     model, _ = build_model(problem)
-    V0, _, V_star, _, _ = _evaluate(model, net.normals, {}, problem)
+    V0, _, V_star, _, _ = evaluate(model, net.normals, {}, problem)
     N_c = unit(np.asarray(problem.S @ net.normals))
     pattern = LaplacianPattern.of(F, n)
     rim, near = pattern.open_boundary(), near_curves(F, n, c, RINGS)

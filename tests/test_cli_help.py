@@ -51,9 +51,12 @@ def test_every_surface_option_has_help_naming_its_choices(option, choices):
 
 
 def test_the_parser_choices_and_defaults_are_the_library_ones():
-    from curvejax.curvature import CURVATURES
-    from curvejax.pipeline import DEFAULTS, LAPLACIANS, METHODS
-    from curvejax.energy import ENERGIES
+    """The parser's choices are the library's, and its defaults, ``Options()``'s, are those of
+    ``surface``'s keywords (written out in its signature for the reader)."""
+    import inspect
+
+    from curvejax.options import CURVATURES, ENERGIES, LAPLACIANS, METHODS, Options
+    from curvejax.pipeline import surface
     from curvejax.solvers import SOLVER_NAMES
 
     assert tuple(cli.METHOD_HELP) == METHODS
@@ -61,7 +64,15 @@ def test_the_parser_choices_and_defaults_are_the_library_ones():
     assert tuple(cli.LAPLACIAN_HELP) == LAPLACIANS
     assert tuple(cli.CURVATURE_HELP) == CURVATURES
     assert tuple(cli.ENERGY_HELP) == ENERGIES
-    assert cli.SURFACE_DEFAULTS == {k: DEFAULTS[k] for k in cli.SURFACE_DEFAULTS}
+    assert cli.SURFACE_DEFAULTS == Options().as_dict()
+    keywords = {k: p.default for k, p in inspect.signature(surface).parameters.items()
+                if k not in ("net", "spacing")}
+    assert keywords == Options().as_dict()
+    surface_parser = cli.build_parser()._subparsers._group_actions[0].choices["surface"]
+    for action in surface_parser._actions:
+        name = action.dest
+        if name in Options().as_dict():
+            assert action.default == Options().as_dict()[name], name
 
 
 @pytest.fixture

@@ -87,12 +87,12 @@ def test_cotan_mean_curvature_on_a_sphere():
 
 @pytest.mark.parametrize("curvature", ["signed", "norm"])
 def test_written_out_derivative_matches_autodiff(curvature):
-    """``curvature_targets_on``'s hand-written JVP and transpose against JAX's differentiation of
+    """``targets_from_normals``'s hand-written JVP and transpose against JAX's differentiation of
     the same formula (1) and targets, on an irregular closed mesh with some rim vertices, and
     ``geometry.normalize``'s against that of ``x / |x|``."""
     import jax
 
-    from curvejax.curvature import curvature_targets, curvature_targets_on, mean_curvature_vectors_on, opposite_edges
+    from curvejax.curvature import mean_curvature_vectors_on, opposite_edges, targets_from_hvec, targets_from_normals
     from curvejax.geometry import normalize
 
     V, F = gp.icosphere(2)
@@ -104,8 +104,8 @@ def test_written_out_derivative_matches_autodiff(curvature):
     F = jnp.asarray(F)
     E = opposite_edges(jnp.asarray(V), F, voronoi_areas(jnp.asarray(V)[F], F, n))
     rim = jnp.asarray(rng.random(n) < 0.15)
-    ours = lambda N: curvature_targets_on(E, N, F, rim, curvature)  # noqa: E731
-    plain = lambda N: curvature_targets(mean_curvature_vectors_on(E, N, F, n), N, curvature, rim)  # noqa: E731
+    ours = lambda N: targets_from_normals(E, N, F, rim, curvature)  # noqa: E731
+    plain = lambda N: targets_from_hvec(mean_curvature_vectors_on(E, N, F, n), N, curvature, rim)  # noqa: E731
     T, G = (jnp.asarray(rng.standard_normal((n, 3))) for _ in range(2))
     y1, t1 = jax.jvp(ours, (N,), (T,))
     y2, t2 = jax.jvp(plain, (N,), (T,))
@@ -113,7 +113,7 @@ def test_written_out_derivative_matches_autodiff(curvature):
     for a, b in ((y1, y2), (t1, t2), (g1, g2)):
         assert jnp.abs(a - b).max() <= 1e-10 * jnp.abs(b).max()
     with pytest.raises(NotImplementedError, match="normals only"):
-        jax.grad(lambda E: jnp.sum(curvature_targets_on(E, N, F, rim, curvature)))(E)
+        jax.grad(lambda E: jnp.sum(targets_from_normals(E, N, F, rim, curvature)))(E)
     unit = lambda X: X / jnp.linalg.norm(X, axis=-1, keepdims=True)  # noqa: E731
     assert jnp.abs(jax.jvp(normalize, (T,), (G,))[1] - jax.jvp(unit, (T,), (G,))[1]).max() < 1e-12
     assert jnp.abs(jax.vjp(normalize, T)[1](G)[0] - jax.vjp(unit, T)[1](G)[0]).max() < 1e-12

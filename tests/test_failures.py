@@ -23,7 +23,7 @@ from curvejax.cli import main
 from curvejax.errors import FormatError, NetworkError, OptionError, SolveError
 from curvejax.io import read_net, write_net
 from curvejax.network import Curve, CurveNetwork
-from curvejax.pipeline import discretize
+from curvejax.model import discretize
 
 
 def outlier(lilium) -> CurveNetwork:

@@ -31,7 +31,7 @@ from curvejax.cli import main
 from curvejax.errors import CurvejaxError
 from curvejax.io import read_net, write_net
 from curvejax.network import Curve, CurveNetwork
-from curvejax.pipeline import discretize
+from curvejax.model import discretize
 
 _FUZZ = int(os.environ.get("CURVEJAX_FUZZ", "0"))
 

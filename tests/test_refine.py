@@ -8,7 +8,8 @@ import curvejax
 from curvejax import examples, metrics
 from curvejax.errors import OptionError
 from curvejax.geometry import vertex_normals
-from curvejax.refine import MIN_FRACTION, ROUNDS, STEP_RATIO, largest_move, normal_update, rounds_taken, taken
+from curvejax.options import ROUNDS
+from curvejax.refine import MIN_FRACTION, STEP_RATIO, largest_move, normal_update, rounds_taken, taken
 
 
 def grid(k=6):

@@ -14,7 +14,7 @@ import scipy.sparse as sp
 from curvejax import examples as ex
 from curvejax.errors import NetworkError, OptionError
 from curvejax.network import Curve, CurveNetwork
-from curvejax.pipeline import discretize
+from curvejax.model import discretize
 from curvejax.resample import MAX_VERTICES, resample
 
 TABLE1_SPACING = 0.0255

@@ -10,7 +10,7 @@ from scipy.spatial.transform import Rotation
 import curvejax
 from curvejax import examples
 from curvejax.errors import OptionError
-from curvejax.pipeline import vertices_from_normals
+from curvejax.model import vertices_from_normals
 from curvejax.jacobians import rotate
 from curvejax.solvers.direct import host_calls
 

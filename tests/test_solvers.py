@@ -74,7 +74,7 @@ def test_cg_not_converged_raises(biharmonic_block):
 
 
 def _with_cg_limit(model, max_steps):
-    """``model`` (a ``pipeline.Model``) whose CG systems stop after ``max_steps`` iterations."""
+    """``model`` (a ``model.Model``) whose CG systems stop after ``max_steps`` iterations."""
     from dataclasses import replace
 
     def limited(p):
@@ -89,7 +89,7 @@ def test_unconverged_cg_inside_grad_raises():
     """A CG limit too small for the reverse pass's solves raises inside ``jax.grad`` (where no host
     check runs after the fact) and, through the API, as a SolveError."""
     from curvejax import calibrate_normals, examples, normals_to_vertices
-    from curvejax.pipeline import vertices_from_normals
+    from curvejax.model import vertices_from_normals
 
     net = examples.sphere()
     fn, n0 = normals_to_vertices(net, spacing=0.25, solver="cg")
@@ -258,10 +258,10 @@ def test_min_quad_with_fixed_against_dense_algebra():
 
 def test_multigrid_preconditioner_cuts_cg_iterations():
     from curvejax import examples
-    from curvejax.pipeline import Problem, build_model
+    from curvejax.model import Problem, build_model
 
     net = examples.sphere(spacing=0.08)
-    model, _ = build_model(Problem.of(curvejax.discretize(net)), solver="cg")
+    model, _ = build_model(Problem.of(curvejax.discretize(net)), curvejax.Options(solver="cg"))
     mg = model.energy.solution.system  # the multilevel preconditioner, A = L M^-1 L
     jacobi = CG().system(to_scipy(mg.A))
     b = jnp.asarray(np.random.default_rng(6).standard_normal((mg.A.shape[0], 3)))

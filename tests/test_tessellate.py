@@ -19,7 +19,7 @@ from curvejax import examples as ex
 from curvejax.cycles import find_cycles
 from curvejax.errors import NetworkError, OptionError
 from curvejax.network import Curve, CurveNetwork
-from curvejax.pipeline import discretize
+from curvejax.model import discretize
 from curvejax.resample import MAX_VERTICES, resample
 from curvejax.tessellate import (_circle, _folds, _project, _self_intersects, _signed_area, _triangulate,
                                  tessellate)

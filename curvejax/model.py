@@ -1,0 +1,411 @@
+"""The method's middle layer (paper Section 3.1): network -> mesh -> :class:`Problem` ->
+:class:`Model` -> vertices, for research use; ``pipeline.py`` builds the user API on it.
+
+- :func:`discretize` is the discrete part (resampling, cycles, Triangle; Sections 3.2, 3.3),
+  done once per network and spacing: a :class:`Discretization`.
+- :class:`Problem` is what the continuous part needs of it (or of a mesh the caller supplies):
+  faces, the first Laplacian's geometry, the constrained vertices' positions and the linear map
+  from input normals to theirs.
+- :func:`build_model` makes the operators, ``V*``, the factorisations and the final system
+  (Section 3.4, energy (2) under (3)): a :class:`Model`, a pytree of arrays that owns its
+  factors. Everything after it is JAX: :func:`propagated_normals` (``N*``),
+  :func:`target_curvature_vectors` (formula (1)'s ``H``), :func:`optimal_vertices` (energy (2)),
+  and the three composed, :func:`vertices_from_normals`, jit-compiled and differentiable in the
+  input normals.
+- :func:`evaluate` runs a model once, checked, with the stages' timings, and
+  :func:`solve_problem` adds the refinement rounds (``refine.py``) that
+  ``Options.refine`` allows: what :func:`curvejax.surface` computes.
+
+Options are :class:`~curvejax.options.Options`, checked where they are built.
+"""
+
+from __future__ import annotations
+
+import re
+import time
+import warnings
+from dataclasses import dataclass, field, replace
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import scipy.sparse as sp
+
+from . import require_x64
+from .baselines import baseline_matrices, method4
+from .curvature import opposite_edges, targets_from_normals
+from .cycles import Cycles, find_cycles
+from .energy import EnergySystem, energy_matrices, energy_system, soft_matrix, soft_weights, solve_positions
+from .errors import NetworkError, SolveError, SpacingError
+from .geometry import normalize
+from .network import CurveNetwork
+from .operators import LaplacianPattern, laplacian_and_areas, voronoi_areas
+from .options import HOST_BASELINES, Options
+from .propagate import biharmonic_matrix, propagate, propagate_normals
+from .refine import Rounds, largest_move, normal_update, refined, rounds_taken, taken
+from .resample import Resampling, resample, round_up
+from .solvers import SolvedProduct, min_quad_with_fixed, raised_as_solve_error, solver_of
+from .sparse import SparseMap
+from .tessellate import Tessellation, least_spacing, patches_area, tessellate
+
+# -- the discrete part ----------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Discretization:
+    """The discrete stages' results for one network at one spacing, with their timings (s)."""
+
+    network: CurveNetwork
+    resampling: Resampling
+    cycles: Cycles
+    tessellation: Tessellation
+    timings: dict = field(default_factory=dict)
+
+
+def discretize(net: CurveNetwork, spacing: float | None = None) -> Discretization:
+    """Resample ``net`` at ``spacing`` (default: its median sample spacing), find its cycles and
+    tessellate them (Sections 3.2, 3.3).
+
+    The stages' :class:`NetworkError` name input points and curves; they leave here naming the
+    network's file and line too (:meth:`CurveNetwork.locate`).
+    """
+    h = net.median_spacing() if spacing is None else spacing
+    timings = {}
+    try:
+        t = time.perf_counter()
+        rs = resample(net, h)
+        timings["resample"] = time.perf_counter() - t
+        t = time.perf_counter()
+        cyc = find_cycles(rs)
+        timings["cycles"] = time.perf_counter() - t
+        t = time.perf_counter()
+        tess = tessellate(rs, cyc)
+        timings["tessellate"] = time.perf_counter() - t
+    except NetworkError as e:
+        raise net.locate(e) from None
+    except SpacingError as e:
+        # each size guard knows its own bound only: suggest a spacing that passes them all
+        ok = max(e.least, least_spacing(patches_area(*_coarse_cycles(net, e.least))))
+        raise SpacingError(_SUGGESTED.sub(f"use a spacing of {round_up(ok)} or more", e.message),
+                           ok) from None
+    # a patch whose projection folds is often a symptom of bad input (a file cut short, a curve
+    # missing): say so, whatever is made of the result; one warning, naming the cut if any
+    where = f"{net.source}: " if net.source else ""
+    cut = net.lines.cut_short() if net.lines is not None else ""
+    if tess.fallback:
+        warnings.warn(f"{where}patches {list(tess.fallback)} folded when projected on their planes "
+                      "and were embedded on a circle instead; the surface there may be poor"
+                      + (f" ({cut})" if cut else ""), stacklevel=2)
+    elif cut:
+        warnings.warn(where + cut, stacklevel=2)
+    return Discretization(net, rs, cyc, tess, timings)
+
+
+_SUGGESTED = re.compile(r"use a spacing of \S+ or more")
+
+
+def _coarse_cycles(net: CurveNetwork, spacing: float) -> tuple[Resampling, Cycles]:
+    """The network's cycles at ``spacing`` or its median sample spacing, whichever is coarser
+    (cheap, and their area hardly depends on it)."""
+    rs = resample(net, max(spacing, net.median_spacing()))
+    return rs, find_cycles(rs)
+
+
+@dataclass(frozen=True)
+class Problem:
+    """The continuous stage's input: a mesh with its constrained vertices first.
+
+    ``F (m,3)`` faces over ``n`` vertices; ``corners (m,3,d)`` the geometry the first Laplacian
+    takes its weights from (per-patch planar coordinates, or a given 3D mesh); ``X_c (c,3)``
+    the positions of the constrained vertices ``0..c-1``; ``S (c,P)`` the linear map from
+    input normals to their (unnormalised) normals; ``n_hard`` how many of them stay hard under
+    soft constraints; ``constraint_edges (e,2)`` the edges between constrained vertices along
+    which soft constraints are measured.
+    """
+
+    F: np.ndarray
+    corners: np.ndarray
+    n: int
+    X_c: np.ndarray
+    S: sp.spmatrix
+    n_hard: int
+    constraint_edges: np.ndarray
+
+    @classmethod
+    def of(cls, disc: Discretization) -> "Problem":
+        """The problem of a network's :class:`Discretization`: its tessellation, with the
+        per-patch planar coordinates as the first Laplacian's geometry, and the nodes hard."""
+        tess, rs = disc.tessellation, disc.resampling
+        edges = np.concatenate([np.stack([g.vertices[:-1], g.vertices[1:]], 1) for g in rs.segments])
+        return cls(tess.F, tess.uv, len(tess.V0), rs.points, rs.S, rs.n_nodes, edges)
+
+
+# -- the continuous part --------------------------------------------------------------------
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class Model:
+    """Everything the map from input normals to output vertices needs, as a pytree of arrays.
+
+    ``S (c,P)`` resamples input normals onto the ``c`` curve vertices at positions
+    ``X_c (c,3)``; ``V_star (n,3)`` the propagated positions; ``A_star (n,)`` their Voronoi
+    areas; ``E_star (m,3,3)`` the faces' edges that formula (1) takes from them
+    (``curvature.opposite_edges``); ``rim (n,)`` marks the vertices on the mesh's open boundary;
+    ``normals`` the propagation of ``N*`` (``propagate.propagate``); ``energy`` the final solve;
+    ``rounds`` the refinement rounds the map takes after it, if any (``refine.Rounds``).
+    """
+
+    S: SparseMap
+    X_c: jax.Array
+    V_star: jax.Array
+    A_star: jax.Array
+    E_star: jax.Array
+    rim: jax.Array
+    F: jax.Array
+    normals: SolvedProduct
+    energy: EnergySystem
+    curvature: str = field(metadata=dict(static=True))
+    method: str = field(metadata=dict(static=True))
+    rounds: Rounds | None = None
+
+
+@jax.jit
+def propagated_normals(model: Model, normals_in: jax.Array) -> jax.Array:
+    """``N* (n,3)`` from the input normals ``(P,3)``: resampled, normalised, propagated."""
+    N_c = normalize(model.S @ normals_in)
+    return propagate_normals(model.normals, N_c)
+
+
+@jax.jit
+def target_curvature_vectors(model: Model, N_star: jax.Array) -> jax.Array:
+    """``H (n,3)``: the mean curvature vectors that energy (2) aims for, formula (1) on ``V*``
+    with the normals ``N* (n,3)`` (``curvature.targets_from_normals``)."""
+    return targets_from_normals(model.E_star, N_star, model.F, model.rim, model.curvature)
+
+
+@jax.jit
+def optimal_vertices(model: Model, H: jax.Array) -> jax.Array:
+    """``V (n,3)`` minimising energy (2) under the constraints (3) for the target ``H (n,3)``
+    (or solving the baseline ``model.method``, see ``baselines.py``)."""
+    return solve_positions(model.energy, model.X_c, H)
+
+
+@jax.jit
+def vertices_from_normals(model: Model, normals_in: jax.Array) -> jax.Array:
+    """The whole continuous pipeline: input normals ``(P,3)`` -> output vertices ``(n,3)``,
+    refined by ``model.rounds`` when it has them (``refine.refined``)."""
+    V = optimal_vertices(model, target_curvature_vectors(model, propagated_normals(model, normals_in)))
+    if model.rounds is not None:
+        V = refined(model.rounds, V, normalize(model.S @ normals_in))[0]
+    return V
+
+
+@raised_as_solve_error()
+def build_model(problem: Problem, options: Options = Options(), many_solves: bool = False,
+                initial: np.ndarray | None = None) -> tuple[Model, dict]:
+    """Operators, propagation of ``V*``, factorisations and the final system for ``problem``:
+    ``(model, timings)``. The model owns its factors (``solvers``).
+
+    ``options``: the method, solver, soft constraints, Laplacian, curvature and energy
+    (``options.refine`` is :func:`solve_problem`'s: one model is one solve).
+    ``many_solves``: whether the model will be evaluated many times (``normals_to_vertices``),
+    which makes faster back-substitution worth a costlier factorisation (``solvers.direct``).
+    ``initial (n,3)``: the surface to take the metric, ``N*`` and formula (1) from instead of
+    the biharmonic ``V*`` (a refinement round, ``refine.py``; method ``"ours"`` with
+    ``laplacian="initial"``, which the caller checks).
+    """
+    require_x64()
+    method, energy, soft_weight = options.method, options.energy, options.soft_weight
+    solver = solver_of(options.solver)
+
+    def fixed(Q, k, factors):
+        # factors = (L, d) with Q = L diag(d) L: CG's multilevel preconditioner
+        return min_quad_with_fixed(Q, k, solver, factors, many_solves)
+
+    timings = {}
+    c, n = len(problem.X_c), problem.n
+    F = jnp.asarray(problem.F)
+    X_c = jnp.asarray(problem.X_c)
+
+    clock = _Clock(timings)
+    pattern = LaplacianPattern.of(problem.F, n)
+    if initial is None:
+        L1, M1 = laplacian_and_areas(problem.corners, problem.F, n, pattern)
+        Q1 = biharmonic_matrix(L1, M1)
+        clock("operators")
+        propagation1 = fixed(Q1, c, (L1, 1.0 / M1))
+        clock("factorize")
+        interpolant1 = propagation1.interpolant()
+        V_star = propagate(interpolant1, X_c)
+        interpolant1.check(X_c, V_star[c:], "position propagation")
+        clock("propagate")
+    else:  # a refinement round (refine.py): the current surface stands for V*
+        V_star = jnp.asarray(initial, dtype=jnp.float64)
+
+    if options.laplacian == "initial":
+        L2, M2 = laplacian_and_areas(np.asarray(V_star)[problem.F], problem.F, n, pattern)
+        Q2 = biharmonic_matrix(L2, M2)
+        clock("operators")
+        propagation2 = fixed(Q2, c, (L2, 1.0 / M2))
+        interpolant2 = propagation2.interpolant()
+        clock("factorize")
+    else:
+        M2 = np.asarray(voronoi_areas(V_star[F], F, n))
+        L2, Q2, propagation2, interpolant2 = L1, Q1, propagation1, interpolant1
+    A_star = jnp.asarray(M2)
+
+    # Each connected component is surfaced as it would be alone: scales are per component.
+    components = pattern.components()
+    if soft_weight is None:
+        k, w = c, None
+    else:
+        k = problem.n_hard
+        area = np.bincount(components, np.asarray(A_star))[components[:c]]
+        w = soft_weights(problem.X_c, problem.constraint_edges, k, soft_weight, area)
+    if method == "ours":
+        Q, G, d = energy_matrices(L2, M2, energy, components, biharmonic=Q2)
+        # with area weights the energy's matrix is the propagation matrix Q2, and with hard
+        # constraints so is the final system
+        same = propagation2 if energy == "area" and w is None else None
+        factors = (L2, d)  # Q = L2 diag(d) L2
+    else:
+        # the baselines take the first (planar) weights, like V*, which "biharmonic" then is
+        Q, G = baseline_matrices(method, L1, M1, biharmonic=Q1)
+        same = propagation1 if method in ("biharmonic",) + HOST_BASELINES else None
+        factors = None
+    es = energy_system(same or fixed(soft_matrix(Q, w), k, factors), G, problem.X_c, w)
+    clock("factorize")
+    model = Model(SparseMap.of(problem.S), X_c, V_star, A_star, opposite_edges(V_star, F, A_star),
+                  jnp.asarray(pattern.open_boundary()), F, interpolant2, es, options.curvature, method)
+    return model, timings
+
+
+class _Clock:
+    """Adds the seconds since the previous call to ``timings[stage]``."""
+
+    def __init__(self, timings):
+        self.timings = timings
+        self.t = time.perf_counter()
+
+    def __call__(self, stage, result=None):
+        if result is not None:
+            jax.block_until_ready(result)
+        t = time.perf_counter()
+        self.timings[stage] = self.timings.get(stage, 0.0) + t - self.t
+        self.t = t
+        return result
+
+
+# -- evaluation and the refinement rounds -----------------------------------------------------
+
+
+class Evaluation(NamedTuple):
+    """One run of a model (numpy arrays): ``vertices (n,3)`` ``V``, ``normals (n,3)`` ``N*``,
+    ``initial_vertices (n,3)`` ``V*``, ``mean_curvature (n,)`` the ``h`` of formula (1) that
+    guided the solve, ``timings`` seconds per stage."""
+
+    vertices: np.ndarray
+    normals: np.ndarray
+    initial_vertices: np.ndarray
+    mean_curvature: np.ndarray
+    timings: dict
+
+
+@raised_as_solve_error()
+def evaluate(model: Model, normals_in, timings: dict | None = None,
+             problem: Problem | None = None) -> Evaluation:
+    """Run the continuous stages of ``model`` once on the input normals ``normals_in (P,3)``,
+    checked (a solve that failed, non-finite vertices: :class:`SolveError`); the stages'
+    seconds are added to ``timings``. The host-side baselines (method4) also need the
+    ``problem``."""
+    timings = {} if timings is None else timings
+    clock = _Clock(timings)
+    N_star = clock("normals", propagated_normals(model, jnp.asarray(normals_in)))
+    H = clock("curvature", target_curvature_vectors(model, N_star))
+    if model.method in HOST_BASELINES:
+        c = len(problem.X_c)
+        L, M = laplacian_and_areas(problem.corners, problem.F, problem.n)
+        V = clock("solve", method4(L, M, problem.F, problem.X_c, -np.asarray(H[:c])))
+    else:
+        V = clock("solve", optimal_vertices(model, H))
+        _check_final(model, H, V)
+    h = jnp.sum(H * N_star, -1)
+    if model.rounds is not None:
+        V, N_star, h = clock("refine", _refined(model, jnp.asarray(normals_in), V))
+    return Evaluation(np.asarray(V), np.asarray(N_star), np.asarray(model.V_star), np.asarray(h), timings)
+
+
+@jax.jit
+def _refined(model: Model, normals_in: jax.Array, V: jax.Array):
+    """``model.rounds`` from the surface ``V (n,3)``: ``(V, N*, h)`` (``refine.refined``)."""
+    return refined(model.rounds, V, normalize(model.S @ normals_in))
+
+
+def _check_final(model: Model, H, V):
+    es = model.energy
+    es.solution.check(H, V[es.k:], "final")
+    if not np.isfinite(np.asarray(V)).all():
+        raise SolveError("the surface has non-finite vertices; the mesh may have degenerate triangles")
+
+
+class Solution(NamedTuple):
+    """:func:`solve_problem`'s result: the :class:`Evaluation`'s fields after the rounds taken
+    (``initial_vertices`` still ``V*``), and ``moves`` as for ``refine.taken``: the largest
+    vertex move of the paper's solve from ``V*``, then one per round tried, the last refused if
+    ``refine.taken`` says so (empty without rounds)."""
+
+    vertices: np.ndarray
+    normals: np.ndarray
+    initial_vertices: np.ndarray
+    mean_curvature: np.ndarray
+    timings: dict
+    moves: tuple
+
+
+def solve_problem(problem: Problem, normals_in: np.ndarray, options: Options) -> Solution:
+    """Build the model of ``problem`` and run it on the input normals ``normals_in (P,3)``, then
+    up to ``options.rounds()`` refinement rounds (``refine.py``): the surface
+    :func:`curvejax.surface` returns, as arrays."""
+    rounds = options.rounds()
+    model, timings = build_model(problem, options)
+    first = evaluate(model, normals_in, timings, problem)
+    del model  # its factors, before the rounds make theirs
+    V, N_star, h, moves = refine_on_host(problem, normals_in, options, rounds, first)
+    return Solution(V, N_star, first.initial_vertices, h, timings, moves)
+
+
+def refine_on_host(problem: Problem, normals_in, options: Options, rounds: int, first: Evaluation):
+    """Up to ``rounds`` refinement rounds from the paper's surface ``first`` (its ``V``, ``N*``
+    and ``h``; ``V*`` the biharmonic surface it was solved from), each a model built on the
+    current surface: ``(V (n,3), N* (n,3), h (n,), moves)``, ``moves`` as in :class:`Solution`.
+    They stop at the first round ``refine.taken`` refuses; their seconds are added to
+    ``first.timings["refine"]``."""
+    V, N_star, h, timings = first.vertices, first.normals, first.mean_curvature, first.timings
+    moves = [largest_move(first.initial_vertices, V, problem.F)] if rounds else []
+    for _ in range(rounds):
+        t = time.perf_counter()
+        model, _ = build_model(problem, options, initial=V)
+        X, N_round, _, h_round, _ = evaluate(model, normals_in, {}, problem)
+        del model
+        X = normal_update(V, X, problem.F)
+        moves.append(largest_move(V, X, problem.F))
+        timings["refine"] = timings.get("refine", 0.0) + time.perf_counter() - t
+        if not taken(moves):
+            break
+        V, N_star, h = X, N_round, h_round
+    return V, N_star, h, tuple(moves)
+
+
+def with_rounds(model: Model, problem: Problem, normals_in, options: Options, rounds: int) -> Model:
+    """``model`` with the refinement rounds that :func:`solve_problem` takes (of at most
+    ``rounds``) for the input normals ``normals_in (P,3)``, fixed, as a differentiable JAX map
+    (``refine.Rounds``): the map is then smooth in the normals. ``model`` itself when none is
+    taken."""
+    moves = refine_on_host(problem, normals_in, options, rounds, evaluate(model, normals_in, {}, problem))[-1]
+    count = rounds_taken(moves)
+    if not count:
+        return model
+    return replace(model, rounds=Rounds.of(problem.F, LaplacianPattern.of(problem.F, problem.n),
+                                           problem.X_c, count, options.curvature))
