@@ -83,6 +83,32 @@ def ellipsoid_normals(P: np.ndarray, axes) -> np.ndarray:
     return g / np.linalg.norm(g, axis=1, keepdims=True)
 
 
+def tilted_ellipsoid(axes=(1.5, 1.0, 0.75), degrees=(20.0, 35.0, 10.0), subdivisions: int = 6,
+                     every: int = 3) -> tuple[CurveNetwork, "MeshTruth"]:
+    """The ellipsoid with semi-axes ``axes`` cut by three orthogonal planes through its centre,
+    turned from its principal planes by the Euler angles ``degrees`` (``xyz``): sections that
+    are not lines of curvature, unlike :func:`ellipsoid`'s. ``(network, truth)``: the sections
+    of an icosphere of ``subdivisions`` midpoint subdivisions projected on the unit sphere and
+    scaled by ``axes`` (:func:`section_network`, a sample every ``every`` crossed edges), with
+    the ellipsoid's exact normals (:func:`ellipsoid_normals`); the truth is that mesh."""
+    import igl
+    from scipy.spatial.transform import Rotation
+
+    t = (1 + 5**0.5) / 2
+    V = np.array([[-1, t, 0], [1, t, 0], [-1, -t, 0], [1, -t, 0], [0, -1, t], [0, 1, t],
+                  [0, -1, -t], [0, 1, -t], [t, 0, -1], [t, 0, 1], [-t, 0, -1], [-t, 0, 1]], float)
+    F = np.array([[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9],
+                  [5, 11, 4], [11, 10, 2], [10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2],
+                  [3, 2, 6], [3, 6, 8], [3, 8, 9], [4, 9, 5], [2, 4, 11], [6, 2, 10],
+                  [8, 6, 7], [9, 8, 1]])
+    V, F = igl.upsample(V, F, subdivisions)
+    V = V / np.linalg.norm(V, axis=1, keepdims=True) * np.asarray(axes, float)
+    R = Rotation.from_euler("xyz", degrees, degrees=True).as_matrix()
+    planes = np.array([np.r_[R[:, k], 0.0] for k in range(3)])
+    return section_network(V, F, planes, ellipsoid_normals(V, axes), every=every,
+                           name="tilted ellipsoid")
+
+
 def ellipsoid_mean_curvature(P: np.ndarray, axes) -> np.ndarray:
     """``H (k,)``, the mean of the principal curvatures (positive: the ellipsoid is convex and
     its normals point outwards) at points ``P (k,3)`` of the ellipsoid with semi-axes ``axes``:

@@ -85,7 +85,8 @@ def with_truth(names) -> dict:
     ones and ``examples.REAL_SHAPES``; a real shape whose data or pymeshlab is missing is skipped
     with a line saying so), ``distance(V) -> (n,)`` the distance of points ``V (n,3)`` to the
     truth in % of its bounding-box diagonal: closed form on Table 1's sphere and torus, a fine
-    mesh of the ellipsoid (an icosphere scaled by its semi-axes), the mesh the others came from."""
+    mesh of the ellipsoid (an icosphere scaled by its semi-axes), the mesh the others came from
+    (``"tilted-ellipsoid"``: ``examples.tilted_ellipsoid``)."""
     import numpy as np
 
     from curvejax import examples, metrics
@@ -97,6 +98,9 @@ def with_truth(names) -> dict:
             d = metrics.sphere_distance if name == "sphere" else metrics.torus_distance
             diag = 2 * np.sqrt(3) if name == "sphere" else np.linalg.norm([12, 12, 4])
             out[name] = (getattr(examples, name)(), lambda V, d=d, diag=diag: 100 * np.abs(d(V)) / diag)
+        elif name == "tilted-ellipsoid":
+            net, truth = examples.tilted_ellipsoid()
+            out[name] = (net, lambda X, t=truth: metrics.percent_distance(X, t.vertices, t.faces))
         elif name == "ellipsoid":
             import gpytoolbox as gp
 

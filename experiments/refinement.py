@@ -8,7 +8,9 @@ vertex to the truth in % of the truth's bounding-box diagonal (RMS and max) for 
 one-shot surface (``refine=0``) and for ``refine=5`` (rounds stop early by
 ``refine.taken``), the rounds taken, the largest move of each round tried (in mean edge
 lengths) and the seconds of each (warm: the one-shot surface compiled beforehand). Networks: Table 1's sphere and torus, the ellipsoid of
-Figure 6 (truth: a fine mesh of it), and the real shapes of ``examples.real_shape`` (spot and
+Figure 6 (truth: a fine mesh of it), the same ellipsoid cut by three tilted planes through its
+centre (``examples.tilted_ellipsoid``: sections that are not lines of curvature), and the real
+shapes of ``examples.real_shape`` (spot and
 the lilium from ``../shared``, the others when pymeshlab is installed).
 
 **Rounds** (DIR/refinement_rounds.csv): five rounds on each network at its default spacing,
@@ -101,7 +103,8 @@ def markdown(rows) -> str:
 
 
 def run(quick: bool, out):
-    found = with_truth(ANALYTIC + (examples.REAL_SHAPES[:2] if quick else examples.REAL_SHAPES))
+    found = with_truth(ANALYTIC + ("tilted-ellipsoid",)
+                       + (examples.REAL_SHAPES[:2] if quick else examples.REAL_SHAPES))
     factors = (1.0,) if quick else (1.5, 1.0, 0.75)
     rows = [table(name, net, d, f) for name, (net, d) in tqdm(found.items(), desc="refinement")
             for f in factors]

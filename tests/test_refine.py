@@ -144,3 +144,24 @@ def test_refined_map_matches_the_surface_and_central_differences(lilium):
     g0 = jax.grad(lambda n: jnp.sum(w * one_shot(n)))(n0)
     assert float(jnp.linalg.norm(g - g0)) > 0.1 * float(jnp.linalg.norm(g))
     np.testing.assert_allclose(fn.surface(n0).vertices, s.vertices, rtol=0, atol=1e-11)
+
+
+def test_tilted_ellipsoid_rounds_beat_the_paper_surface_twice():
+    """Three central sections of an ellipsoid turned 20, 35, 10 degrees from its principal
+    planes are not lines of curvature: ``V*`` is far off, rounds are taken, and the default is
+    over twice as close to the ellipsoid as the paper's surface (``paper_figs/refinement.md``
+    measures it at three spacings)."""
+    axes = np.array([1.5, 1.0, 0.75])
+    net, truth = examples.tilted_ellipsoid(axes, subdivisions=5)
+    # the network lies on the ellipsoid, up to the icosphere's chords
+    assert np.abs(np.sum((net.points / axes) ** 2, axis=1) - 1).max() < 1e-3
+    np.testing.assert_allclose(net.normals, examples.ellipsoid_normals(net.points, axes), atol=1e-3)
+    h = 2 * net.median_spacing()
+    paper = curvejax.surface(net, spacing=h, refine=0)
+    default = curvejax.surface(net, spacing=h)
+    assert rounds_taken(default.refinement) >= 1
+
+    def rms(s):
+        return np.sqrt(np.mean(metrics.percent_distance(s.vertices, truth.vertices, truth.faces) ** 2))
+
+    assert rms(default) < rms(paper) / 2
