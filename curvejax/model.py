@@ -25,6 +25,7 @@ import re
 import time
 import warnings
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 from typing import NamedTuple
 
 import jax
@@ -140,6 +141,12 @@ class Problem:
         edges = np.concatenate([np.stack([g.vertices[:-1], g.vertices[1:]], 1) for g in rs.segments])
         return cls(tess.F, tess.uv, len(tess.V0), rs.points, rs.S, rs.n_nodes, edges)
 
+    @cached_property
+    def pattern(self) -> LaplacianPattern:
+        """The sparsity of the Laplacian of ``F``, made once: every model built on this problem
+        (the paper's and each refinement round's) shares it."""
+        return LaplacianPattern.of(self.F, self.n)
+
 
 # -- the continuous part --------------------------------------------------------------------
 
@@ -230,7 +237,7 @@ def build_model(problem: Problem, options: Options = Options(), many_solves: boo
     X_c = jnp.asarray(problem.X_c)
 
     clock = _Clock(timings)
-    pattern = LaplacianPattern.of(problem.F, n)
+    pattern = problem.pattern
     if initial is None:
         L1, M1 = laplacian_and_areas(problem.corners, problem.F, n, pattern)
         Q1 = biharmonic_matrix(L1, M1)
@@ -326,7 +333,7 @@ def evaluate(model: Model, normals_in, timings: dict | None = None,
     H = clock("curvature", target_curvature_vectors(model, N_star))
     if model.method in HOST_BASELINES:
         c = len(problem.X_c)
-        L, M = laplacian_and_areas(problem.corners, problem.F, problem.n)
+        L, M = laplacian_and_areas(problem.corners, problem.F, problem.n, problem.pattern)
         V = clock("solve", method4(L, M, problem.F, problem.X_c, -np.asarray(H[:c])))
     else:
         V = clock("solve", optimal_vertices(model, H))
@@ -407,5 +414,5 @@ def with_rounds(model: Model, problem: Problem, normals_in, options: Options, ro
     count = rounds_taken(moves)
     if not count:
         return model
-    return replace(model, rounds=Rounds.of(problem.F, LaplacianPattern.of(problem.F, problem.n),
+    return replace(model, rounds=Rounds.of(problem.F, problem.pattern,
                                            problem.X_c, count, options.curvature))

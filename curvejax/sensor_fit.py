@@ -16,7 +16,7 @@ from scipy.spatial.transform import Rotation
 from .calibrate import TOL, fit_loss, nearest_faces
 from .curvature import mean_curvature_vectors_on, opposite_edges, targets_from_hvec
 from .errors import OptionError
-from .operators import LaplacianPattern, laplacian_and_areas
+from .operators import laplacian_and_areas
 from .sparse import SparseMap
 from .network import CurveNetwork
 from .model import Problem, propagated_normals
@@ -65,8 +65,7 @@ class SensorsToVertices:
         problem = Problem.of(disc)
         # V*'s interpolant (planar weights), as build_model made it; it is not in the model
         c = len(problem.X_c)
-        L1, M1 = laplacian_and_areas(problem.corners, problem.F, problem.n,
-                                     LaplacianPattern.of(problem.F, problem.n))
+        L1, M1 = laplacian_and_areas(problem.corners, problem.F, problem.n, problem.pattern)
         self._interpolant = min_quad_with_fixed(biharmonic_matrix(L1, M1), c, solver_of(checked.solver),
                                                 many_solves=True).interpolant()
         self._S = SparseMap.of(disc.resampling.S)
