@@ -28,9 +28,9 @@ def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     face."""
     V, F = np.asarray(V, float), np.asarray(F, np.int64)
     face = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])  # twice the area, normal
-    N = np.zeros_like(V)
-    for corner in range(3):
-        np.add.at(N, F[:, corner], face)
+    # a weighted bincount per component: np.add.at's unbuffered scatter is far slower
+    corners, n = F.ravel(), len(V)
+    N = np.stack([np.bincount(corners, np.repeat(face[:, k], 3), n) for k in range(3)], 1)
     length = np.linalg.norm(N, axis=1, keepdims=True)
     return np.divide(N, length, out=np.zeros_like(N), where=length > 0)
 

@@ -46,7 +46,8 @@ from .options import HOST_BASELINES, Options
 from .propagate import biharmonic_matrix, propagate, propagate_normals
 from .refine import Rounds, largest_move, normal_update, refined, rounds_taken, taken
 from .resample import Resampling, resample, round_up
-from .solvers import SolvedProduct, min_quad_with_fixed, raised_as_solve_error, solver_of
+from .solvers import (SolvedProduct, min_quad_with_fixed, raised_as_solve_error, shared_analyses,
+                      solver_of)
 from .sparse import SparseMap
 from .tessellate import Tessellation, least_spacing, patches_area, tessellate
 
@@ -376,10 +377,11 @@ def solve_problem(problem: Problem, normals_in: np.ndarray, options: Options) ->
     up to ``options.rounds()`` refinement rounds (``refine.py``): the surface
     :func:`curvejax.surface` returns, as arrays."""
     rounds = options.rounds()
-    model, timings = build_model(problem, options)
-    first = evaluate(model, normals_in, timings, problem)
-    del model  # its factors, before the rounds make theirs
-    V, N_star, h, moves = refine_on_host(problem, normals_in, options, rounds, first)
+    with shared_analyses():  # the rounds' factors reuse the paper's model's analysis
+        model, timings = build_model(problem, options)
+        first = evaluate(model, normals_in, timings, problem)
+        del model  # its factors, before the rounds make theirs
+        V, N_star, h, moves = refine_on_host(problem, normals_in, options, rounds, first)
     return Solution(V, N_star, first.initial_vertices, h, timings, moves)
 
 
@@ -410,7 +412,9 @@ def with_rounds(model: Model, problem: Problem, normals_in, options: Options, ro
     ``rounds``) for the input normals ``normals_in (P,3)``, fixed, as a differentiable JAX map
     (``refine.Rounds``): the map is then smooth in the normals. ``model`` itself when none is
     taken."""
-    moves = refine_on_host(problem, normals_in, options, rounds, evaluate(model, normals_in, {}, problem))[-1]
+    with shared_analyses():  # one analysis for every trial round's factor
+        moves = refine_on_host(problem, normals_in, options, rounds,
+                               evaluate(model, normals_in, {}, problem))[-1]
     count = rounds_taken(moves)
     if not count:
         return model

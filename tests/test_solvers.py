@@ -159,6 +159,36 @@ def test_pardiso_factors_of_one_pattern_share_an_analysis(biharmonic_block):
     assert np.abs(A2 @ h.solve(B[:, 0]) - B[:, 0]).max() <= 1e-10 * np.abs(B).max()
 
 
+def test_shared_analyses_outlive_their_factors_within_the_block(biharmonic_block):
+    import gc
+    import weakref
+
+    from curvejax.solvers import direct, shared_analyses
+
+    if direct.pypardiso is None:
+        pytest.skip("pypardiso (MKL) is not available on this platform")
+    A = biharmonic_block.tocsr()
+    B = np.random.default_rng(10).standard_normal((A.shape[0], 2))
+    # outside a block, the analysis dies with the last factor of its pattern
+    f = direct.CholeskyFactor(A)
+    first = weakref.ref(f.analysis)
+    del f
+    gc.collect()
+    assert first() is None
+    with shared_analyses():
+        f = direct.CholeskyFactor(A)
+        kept = weakref.ref(f.analysis)
+        del f
+        gc.collect()
+        assert kept() is not None
+        g = direct.CholeskyFactor(A * 2.0)  # the next round's matrix: the same pattern
+        assert g.analysis is kept()
+        assert np.abs(2.0 * (A @ g.solve(B)) - B).max() <= 1e-10 * np.abs(B).max()
+        del g
+    gc.collect()
+    assert kept() is None
+
+
 def test_pardiso_rejects_an_indefinite_matrix(biharmonic_block):
     from curvejax.solvers import direct
 

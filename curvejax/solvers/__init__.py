@@ -46,7 +46,7 @@ from ..errors import CurvejaxError, OptionError, SolveError
 from ..sparse import SparseMap, from_scipy
 from .cg import cg_solve
 from .direct import (FACTORIZERS, CholeskyFactor, FactoredProduct, direct_matvec, direct_solve,
-                     product_apply, product_transpose, registered)
+                     product_apply, product_transpose, registered, shared_analyses)
 from .multigrid import Multigrid, multigrid, vcycle
 from .quadratic import FixedQuadratic, fixed_blocks, known_first, min_quad_with_fixed  # noqa: F401
 

@@ -20,6 +20,7 @@ figures: ``benchmarks/results/bench_factorize.md`` and ``benchmarks/results/desi
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import functools
 import itertools
@@ -170,6 +171,22 @@ def upper_triangle(A: sp.spmatrix) -> sp.csr_matrix:
 
 #: The analyses of patterns that live factors use, for the next factor of the same pattern.
 _ANALYSES: "weakref.WeakSet[_PardisoAnalysis]" = weakref.WeakSet()
+#: The analyses that :func:`shared_analyses` keeps alive, one list per open context.
+_KEPT: list[list[_PardisoAnalysis]] = []
+
+
+@contextlib.contextmanager
+def shared_analyses():
+    """Keep every PARDISO analysis made inside alive until the end of the block, even after the
+    factors that made it are freed, so that a factor of the same pattern made later in the
+    block reuses it. The refinement rounds (``model.refine_on_host``) free each model's
+    factors before the next is made, and the analysis is the larger part of a factorisation."""
+    kept: list[_PardisoAnalysis] = []
+    _KEPT.append(kept)
+    try:
+        yield
+    finally:
+        del _KEPT[next(i for i, k in enumerate(_KEPT) if k is kept)]
 
 
 class CholeskyFactor:
@@ -202,6 +219,8 @@ class CholeskyFactor:
             if self._slot is None:
                 analysis = _PardisoAnalysis(upper, many_solves)
                 _ANALYSES.add(analysis)
+                if _KEPT:
+                    _KEPT[-1].append(analysis)
                 self._slot = analysis.factorize(self._data)
             self.analysis = analysis
         elif self.factorizer == "cholespy":
