@@ -167,7 +167,7 @@ def test_shared_analyses_outlive_their_factors_within_the_block(biharmonic_block
 
     if direct.pypardiso is None:
         pytest.skip("pypardiso (MKL) is not available on this platform")
-    A = biharmonic_block.tocsr()
+    A = biharmonic_block.tocsr()[1:, 1:]  # a pattern no other test's live factor has
     B = np.random.default_rng(10).standard_normal((A.shape[0], 2))
     # outside a block, the analysis dies with the last factor of its pattern
     f = direct.CholeskyFactor(A)
