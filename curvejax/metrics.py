@@ -82,6 +82,36 @@ def normal_angle(N: np.ndarray, V: np.ndarray, F: np.ndarray) -> np.ndarray:
     return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
 
 
+def adjacent_face_angles(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """``a (e,)``: for each of the ``e`` edges that exactly two faces of the mesh ``V (n,3),
+    F (m,3)`` share, the angle in degrees between their normals (0 where the surface is flat
+    across it). Its median is the bending that shading shows as facets; rim edges (one face)
+    and non-manifold ones are left out. Ordered by the edge's sorted vertex pair."""
+    V, F = np.asarray(V, float), np.asarray(F, np.int64)
+    edges = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
+    code = edges[:, 0] * len(V) + edges[:, 1]
+    order = np.argsort(code, kind="stable")
+    _, start, count = np.unique(code[order], return_index=True, return_counts=True)
+    first = start[count == 2]
+    face = order % len(F)
+    f, g = face[first], face[first + 1]
+    N = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    # atan2 of sine and cosine: arccos loses the small angles of a smooth surface
+    return np.degrees(np.arctan2(np.linalg.norm(np.cross(N[f], N[g]), axis=1),
+                                 np.einsum("ij,ij->i", N[f], N[g])))
+
+
+def projected_face_angles(V: np.ndarray, F: np.ndarray, V_truth: np.ndarray,
+                          F_truth: np.ndarray) -> np.ndarray:
+    """``t (e,)``: :func:`adjacent_face_angles` of the triangles ``F (m,3)`` with each vertex of
+    ``V (n,3)`` moved to its nearest point on the truth mesh ``V_truth, F_truth``: how much the
+    true surface bends across each edge at this tessellation, to set a result's angles against
+    (a surface with fewer facets than this is smoother than the shape)."""
+    nearest = igl.point_mesh_squared_distance(np.asarray(V, float), np.asarray(V_truth, float),
+                                              np.asarray(F_truth, np.int64))[2]
+    return adjacent_face_angles(nearest, F)
+
+
 def percent_distance(P: np.ndarray, V: np.ndarray, F: np.ndarray) -> np.ndarray:
     """``d (k,)``: distance from each point ``P (k,3)`` to the mesh ``V, F`` in percent of the
     bounding-box diagonal of the mesh's vertices that its faces use."""

@@ -22,7 +22,7 @@ the holes it cuts (truth to result). ``--quick``: depth 9 and point weights 1, 4
 0, 0.1, 0.2, and the figure at a lower resolution.
 
 Writes DIR/realshapes.csv (one row per shape: sizes, RMS and max distance of each method,
-Poisson's distance from the curves, seconds), realshapes_poisson_sweep.csv,
+the roughness of four (:data:`ANGLES_OF`), Poisson's distance from the curves, seconds), realshapes_poisson_sweep.csv,
 realshapes_trim_sweep.csv and realshapes.png (rows: shapes; columns: ours, paper,
 biharmonic, triharmonic, Poisson; distance maps on one colour scale per row, set by ours, biharmonic and
 Poisson, the curves drawn in red).
@@ -53,6 +53,10 @@ QUICK_DEPTHS, QUICK_WEIGHTS = (9,), (1.0, 4.0)
 #: how far above the sweep's lowest mean RMS a cheaper (depth, point weight) may be
 TOLERANCE = 0.01
 TRIMS, QUICK_TRIMS = (0.0, 0.02, 0.05, 0.1, 0.2, 0.3), (0.0, 0.1, 0.2)
+#: the methods whose roughness is measured: the median angle between adjacent face normals,
+#: and its median difference, edge by edge, from the truth's on the same triangles (each vertex
+#: moved to its nearest point on the truth; ``truth_angle`` is that truth's median on ours')
+ANGLES_OF = ("ours", "paper", "biharmonic", "poisson")
 #: the methods whose distances set a row's colour scale: triharmonic explodes on the bunny's
 #: folded patches (distances past the whole shape) and would wash its row out
 SCALE_FROM = ("ours", "paper", "biharmonic", "poisson")
@@ -136,6 +140,13 @@ def table(shapes: dict, results: dict, trims: dict) -> list[dict]:
             V, F, _ = results[name, method]
             d = metrics.percent_distance(V, truth.vertices, truth.faces)
             row[f"{method}_rms"], row[f"{method}_max"] = rms(d), float(d.max())
+        for method in ANGLES_OF:
+            V, F, _ = results[name, method]
+            a = metrics.adjacent_face_angles(V, F)
+            t = metrics.projected_face_angles(V, F, truth.vertices, truth.faces)
+            row[f"{method}_angle"], row[f"{method}_angle_error"] = np.median(a), np.median(np.abs(a - t))
+            if method == "ours":
+                row["truth_angle"] = np.median(t)
         V, F, _ = results[name, "poisson"]
         c = 100 * metrics.point_mesh_distance(net.points, V, F) / truth.diagonal
         row["poisson_curves_rms"], row["poisson_curves_max"] = rms(c), float(c.max())

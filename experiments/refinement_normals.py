@@ -10,7 +10,10 @@ the default spacing with ``N*`` made in four ways, everything else as in ``refin
 normal part of each update kept), host-side with SciPy's LU:
 
 - ``biharmonic``: ``refine.py``'s propagation, ``Q_ff N_f = -Q_fc N_c``, normalised;
-- ``exact`` (sphere only): the sphere's own normals ``V / |V|`` at the free vertices;
+- ``exact``: the truth's own normals at the free vertices, an oracle no input gives: closed form
+  on the sphere, torus and ellipsoid, elsewhere the truth mesh's vertex normals interpolated at
+  each vertex's nearest point on it (:func:`truth_normals`). Where even these leave the
+  surface short of a target, a better ``N*`` cannot reach it;
 - ``gauss``: three fixed-point steps of ``Q_ff N_f = -Q_fc N_c + (L_s T)_f`` with
   ``T = (N . Delta N) N``, the normal part of the field's own Laplacian: energy (2)'s form,
   with the field's curvature target taken from itself. A sphere's normal field is then an
@@ -59,11 +62,38 @@ def near_curves(F, n, c, rings):
     return near
 
 
-def propagated(variant, V, N_c, L, M, lu, Q_fc, c, near):
-    """``N* (n,3)`` on the surface ``V`` by ``variant`` (module docstring)."""
+def truth_normals(name):
+    """``normals(V (k,3)) -> (k,3)``: the unit normals of the truth of network ``name`` at (or,
+    for a mesh, nearest to) the points ``V``."""
+    import igl
+
+    from curvejax import examples
+
+    if name == "sphere":
+        return unit
+    if name == "torus":  # examples.torus: R = 4, r = 2 about the z axis
+        return lambda V: unit(V - 4.0 * unit(V * [1.0, 1.0, 0.0]))
+    if name == "ellipsoid":  # the gradient of sum (x_i / a_i)^2
+        return lambda V: unit(V / np.array([1.5, 1.0, 0.75]) ** 2)
+    truth = examples.tilted_ellipsoid()[1] if name == "tilted-ellipsoid" else examples.real_shape(name)[1]
+    T, F = truth.vertices, truth.faces
+    VN = igl.per_vertex_normals(T, F, igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_ANGLE)
+
+    def normals(V):
+        _, face, nearest = igl.point_mesh_squared_distance(V, T, F)
+        corners = F[face]
+        weights = igl.barycentric_coordinates(nearest, *(T[corners[:, k]] for k in range(3)))
+        return unit(np.einsum("ij,ijk->ik", weights, VN[corners]))
+
+    return normals
+
+
+def propagated(variant, V, N_c, L, M, lu, Q_fc, c, near, exact=None):
+    """``N* (n,3)`` on the surface ``V`` by ``variant`` (module docstring); ``exact``: the
+    truth's normals (:func:`truth_normals`) for the ``exact`` variant."""
     N = unit(np.vstack([N_c, lu.solve(-(Q_fc @ N_c))]))
     if variant == "exact":
-        N[c:] = unit(V[c:])
+        N[c:] = exact(V[c:])
     for _ in range(STEPS if variant.startswith("gauss") else 0):
         D = (L @ N) / M[:, None]
         e = np.sum(D * N, 1)
@@ -79,12 +109,12 @@ def propagated(variant, V, N_c, L, M, lu, Q_fc, c, near):
     return N
 
 
-def one_round(variant, V, problem, N_c, pattern, rim, near):
+def one_round(variant, V, problem, N_c, pattern, rim, near, exact=None):
     F, n, c = problem.F, problem.n, len(problem.X_c)
     L, M = laplacian_and_areas(V[F], F, n, pattern)
     Q_ff, Q_fc = fixed_blocks(biharmonic_matrix(L, M), c)
     lu = spl.splu(Q_ff.tocsc())
-    N = propagated(variant, V, N_c, L, M, lu, Q_fc, c, near)
+    N = propagated(variant, V, N_c, L, M, lu, Q_fc, c, near, exact)
     hvec = np.asarray(mean_curvature_vectors(V, N, F, M, n))
     H = np.asarray(targets_from_hvec(hvec, N, "signed", rim))
     X = np.vstack([problem.X_c, lu.solve(-(Q_fc @ problem.X_c) - (L @ H)[c:])])
@@ -99,14 +129,12 @@ def rows_for(name, net, distance):
     N_c = unit(np.asarray(problem.S @ net.normals))
     pattern = LaplacianPattern.of(F, n)
     rim, near = pattern.open_boundary(), near_curves(F, n, c, RINGS)
-    rows = []
+    rows, exact = [], truth_normals(name)
     for variant in VARIANTS:
-        if variant == "exact" and name != "sphere":
-            continue
         V, move = V0, largest_move(V_star, V0, F)
         for k in range(ROUNDS + 1):
             if k:
-                X = one_round(variant, V, problem, N_c, pattern, rim, near)
+                X = one_round(variant, V, problem, N_c, pattern, rim, near, exact)
                 V, move = X, largest_move(V, X, F)
             d = distance(V)
             rows.append(dict(network=name, variant=variant, round=k, rms=float(np.sqrt(np.mean(d**2))),

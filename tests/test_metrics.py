@@ -77,3 +77,32 @@ def test_mean_curvature_and_normal_angle_on_a_sphere():
     a = metrics.normal_angle(V @ R.T, V, F)
     pole = np.argmax(V[:, 2])
     assert a[pole] == pytest.approx(10, abs=0.5)
+
+
+def _cylinder(k: int, rows: int):
+    """A k-sided prism's side, ``rows`` rows of quads each split by a diagonal."""
+    t = 2 * np.pi * np.arange(k) / k
+    V = np.array([[np.cos(a), np.sin(a), z] for z in range(rows + 1) for a in t])
+    F = []
+    for z in range(rows):
+        for i in range(k):
+            a, b, c, d = z * k + i, z * k + (i + 1) % k, (z + 1) * k + (i + 1) % k, (z + 1) * k + i
+            F += [[a, b, c], [a, c, d]]
+    return V, np.array(F)
+
+
+def test_adjacent_face_angles_on_a_prism():
+    k, rows = 12, 4
+    V, F = _cylinder(k, rows)
+    a = metrics.adjacent_face_angles(V, F)
+    # interior edges: k * rows vertical (between sides, 360/k apart), k * rows diagonals and
+    # k * (rows - 1) horizontal ones (flat); the two rims are left out
+    assert len(a) == k * rows * 2 + k * (rows - 1)
+    assert np.sum(np.abs(a - 360 / k) < 1e-9) == k * rows
+    assert np.sum(np.abs(a) < 1e-9) == len(a) - k * rows
+    # a mesh moved onto itself keeps its angles; a bump pushed outwards is flattened back
+    np.testing.assert_allclose(metrics.projected_face_angles(V, F, V, F), a, atol=1e-9)
+    bumped = V.copy()
+    bumped[2 * k + 3, :2] *= 1.2
+    assert np.abs(metrics.adjacent_face_angles(bumped, F) - a).max() > 1.0
+    np.testing.assert_allclose(metrics.projected_face_angles(bumped, F, V, F), a, atol=1e-9)
