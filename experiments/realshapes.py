@@ -23,7 +23,8 @@ the holes it cuts (truth to result). ``--quick``: depth 9 and point weights 1, 4
 
 Writes DIR/realshapes.csv (one row per shape: sizes, RMS and max distance of each method,
 the roughness of four (:data:`ANGLES_OF`), Poisson's distance from the curves, seconds), realshapes_poisson_sweep.csv,
-realshapes_trim_sweep.csv and realshapes.png (rows: shapes; columns: ours, paper,
+realshapes_trim_sweep.csv, realshapes_roughness.md (:func:`roughness_markdown`) and
+realshapes.png (rows: shapes; columns: ours, paper,
 biharmonic, triharmonic, Poisson; distance maps on one colour scale per row, set by ours, biharmonic and
 Poisson, the curves drawn in red).
 """
@@ -158,6 +159,18 @@ def table(shapes: dict, results: dict, trims: dict) -> list[dict]:
     return rows
 
 
+def roughness_markdown(rows: list[dict]) -> str:
+    """The roughness table (README, "Real shapes"): per shape, the truth's median angle between
+    adjacent face normals on ours' triangles, then each of :data:`ANGLES_OF`'s median angle and,
+    in brackets, its median difference from the truth's, edge by edge, in degrees."""
+    lines = ["| network | truth on ours' triangles | " + " | ".join(ANGLES_OF) + " |",
+             "|---|---|" + "---|" * len(ANGLES_OF)]
+    for r in rows:
+        cells = [f"{float(r[f'{m}_angle']):.2f} ({float(r[f'{m}_angle_error']):.2f})" for m in ANGLES_OF]
+        lines.append(f"| {r['shape']} | {float(r['truth_angle']):.2f} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def figure(shapes: dict, results: dict, out: Path, quick: bool) -> Path:
     """Distance maps, one row per shape on one colour scale (0 to the 99th percentile of the
     distances of :data:`SCALE_FROM` together; triharmonic's panels saturate where it explodes),
@@ -202,6 +215,8 @@ def run(quick: bool = False, out: Path = Path("paper_figs")) -> list[Path]:
     print_rows(rows)
     files = [write_csv(out / "realshapes.csv", rows), write_csv(out / "realshapes_poisson_sweep.csv", sweep),
              write_csv(out / "realshapes_trim_sweep.csv", trims_rows)]
+    (out / "realshapes_roughness.md").write_text(roughness_markdown(rows))
+    files.append(out / "realshapes_roughness.md")
     files.append(figure(shapes, results, out, quick))
     return files
 
