@@ -22,7 +22,8 @@ the holes it cuts (truth to result). ``--quick``: depth 9 and point weights 1, 4
 0, 0.1, 0.2, and the figure at a lower resolution.
 
 Writes DIR/realshapes.csv (one row per shape: sizes, RMS and max distance of each method,
-the roughness of four (:data:`ANGLES_OF`), Poisson's distance from the curves, seconds), realshapes_poisson_sweep.csv,
+the roughness of four (:data:`ANGLES_OF`), the error inside and outside the patches embedded on a
+circle (:func:`folded_split`), Poisson's distance from the curves, seconds), realshapes_poisson_sweep.csv,
 realshapes_trim_sweep.csv, realshapes_roughness.md (:func:`roughness_markdown`) and
 realshapes.png (rows: shapes; columns: ours, paper,
 biharmonic, triharmonic, Poisson; distance maps on one colour scale per row, set by ours, biharmonic and
@@ -148,6 +149,7 @@ def table(shapes: dict, results: dict, trims: dict) -> list[dict]:
             row[f"{method}_angle"], row[f"{method}_angle_error"] = np.median(a), np.median(np.abs(a - t))
             if method == "ours":
                 row["truth_angle"] = np.median(t)
+        row.update(folded_split(net, truth, results[name, "ours"], results[name, "poisson"]))
         V, F, _ = results[name, "poisson"]
         c = 100 * metrics.point_mesh_distance(net.points, V, F) / truth.diagonal
         row["poisson_curves_rms"], row["poisson_curves_max"] = rms(c), float(c.max())
@@ -157,6 +159,30 @@ def table(shapes: dict, results: dict, trims: dict) -> list[dict]:
         row["left_out"] = len(truth.left_out)
         rows.append(row)
     return rows
+
+
+def folded_split(net, truth, ours, poisson) -> dict:
+    """Where the patches whose projection folded (``Tessellation.fallback``, embedded on a
+    circle) take the error: the share of ours' free vertices inside them
+    (``folded_vertices``), and for ours and Poisson the RMS distance (% of the diagonal) of
+    the vertices there and elsewhere (``{method}_folded_rms``, ``{method}_other_rms``; a
+    Poisson vertex is where its nearest vertex of ours is)."""
+    from scipy.spatial import cKDTree
+
+    from curvejax.model import discretize
+
+    tess = discretize(net).tessellation
+    (V, F, _), (P, G, _) = ours, poisson
+    folded = np.zeros(len(V), bool)
+    for patch in tess.fallback:
+        folded[F[tess.face_patch == patch].ravel()] = True
+    folded[: tess.n_constrained] = False
+    out = dict(folded_vertices=float(folded[tess.n_constrained:].mean()))
+    for method, X, inside in (("ours", V, folded), ("poisson", P, folded[cKDTree(V).query(P)[1]])):
+        d = metrics.percent_distance(X, truth.vertices, truth.faces)
+        out[f"{method}_folded_rms"] = rms(d[inside]) if inside.any() else float("nan")
+        out[f"{method}_other_rms"] = rms(d[~inside])
+    return out
 
 
 def roughness_markdown(rows: list[dict]) -> str:

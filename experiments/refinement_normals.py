@@ -6,7 +6,7 @@ A refinement round (``refine.refine_round``) propagates the curves' normals into
 current surface's biharmonic operator ``Q = L_s M^-1 L_s`` and normalises them; formula (1) and
 energy (2) then follow ``N*``. On the analytic networks rounds make the surface worse
 (``paper_figs/refinement_rounds.csv``). This script runs six rounds from the paper's surface at
-the default spacing with ``N*`` made in four ways, everything else as in ``refine.py`` (the
+the default spacing with ``N*`` made in several ways, everything else as in ``refine.py`` (the
 normal part of each update kept), host-side with SciPy's LU:
 
 - ``biharmonic``: ``refine.py``'s propagation, ``Q_ff N_f = -Q_fc N_c``, normalised;
@@ -24,11 +24,22 @@ normal part of each update kept), host-side with SciPy's LU:
 - ``gauss-clip``: ``gauss`` with ``N . Delta N`` (``-|grad N|^2`` for a unit field, so at most
   0) clipped to ``[its 5th percentile, 0]``, which bounds those outliers instead;
 - ``gauss-ext``: ``gauss`` with ``N . Delta N`` within two rings of the curves replaced by the
-  harmonic extension of its values farther in (a control: exact on the sphere, like ``gauss``).
+  harmonic extension of its values farther in (a control: exact on the sphere, like ``gauss``);
+- ``codazzi``: ``gauss`` with the tangential part of the target too: a surface's unit normals
+  have ``Delta n = grad (2H) - |A|^2 n`` (the tangential part is the gradient of the mean
+  curvature, by Codazzi's equations; ``Delta`` with ``L_s``'s sign, ``H`` positive where the
+  surface bends away from ``n``), taken here as ``T = (N . Delta N) N + grad h``, ``h = 2H``
+  formula (1)'s on the current field, the gradient the area-weighted mean of the faces' and
+  made tangent to ``N``;
+- ``mismatch``: the surface's own vertex normals plus the propagation of their mismatch with the
+  curves' normals, ``n_V + Q_ff^-1 (-Q_fc (N_c - n_V,c))``, normalised: every surface whose
+  normals meet the curves' is then a fixed point.
 
 Writes DIR/refinement_normals.csv: network, variant, round (0: the paper's surface), RMS and
 max distance to the truth in % of its diagonal, the largest move of the round in mean edge
-lengths (round 0: the paper's step from ``V*``). ``--quick``: sphere, torus and spot only.
+lengths (round 0: the paper's step from ``V*``); and DIR/refinement_normals_angles.csv: on the
+paper's surface, the RMS angle between the truth's normals and ``N*`` (biharmonic, gauss) or
+the surface's own vertex normals, by distance from the curves in edges (:func:`angle_rows`). ``--quick``: sphere, torus and spot only.
 """
 
 from __future__ import annotations
@@ -45,8 +56,11 @@ from curvejax.solvers import fixed_blocks
 from curvejax.refine import largest_move, normal_update
 from _experiment import ANALYTIC, arguments, print_rows, with_truth, write_csv
 
-VARIANTS = ("biharmonic", "exact", "gauss", "gauss-far", "gauss-clip", "gauss-ext")
+VARIANTS = ("biharmonic", "exact", "gauss", "gauss-far", "gauss-clip", "gauss-ext", "codazzi",
+            "mismatch")
 ROUNDS, STEPS, RINGS, PERCENTILE = 6, 3, 2, 5
+#: the distances from the curves, in edges, that the angles are binned by
+HOP_BINS = ((0, 0), (1, 1), (2, 2), (3, 5), (6, 10), (11, 10**6))
 
 
 def unit(X):
@@ -88,13 +102,30 @@ def truth_normals(name):
     return normals
 
 
-def propagated(variant, V, N_c, L, M, lu, Q_fc, c, near, exact=None):
-    """``N* (n,3)`` on the surface ``V`` by ``variant`` (module docstring); ``exact``: the
-    truth's normals (:func:`truth_normals`) for the ``exact`` variant."""
+def vertex_gradient(V, F, f):
+    """``(n,3)``: the gradient of the piecewise-linear ``f (n,)`` on the mesh ``V, F``, each
+    vertex's the area-weighted mean of its faces'."""
+    import igl
+
+    n, area = len(V), igl.doublearea(V, F)
+    g = (igl.grad(V, F) @ f).reshape(3, -1).T
+    corners, weights = F.ravel(), np.repeat(area, 3)
+    return np.stack([np.bincount(corners, np.repeat(g[:, k] * area, 3), n) for k in range(3)], 1) \
+        / np.bincount(corners, weights, n)[:, None]
+
+
+def propagated(variant, V, N_c, L, M, lu, Q_fc, c, near, exact=None, F=None):
+    """``N* (n,3)`` on the surface ``V`` (faces ``F``) by ``variant`` (module docstring);
+    ``exact``: the truth's normals (:func:`truth_normals`) for the ``exact`` variant."""
     N = unit(np.vstack([N_c, lu.solve(-(Q_fc @ N_c))]))
     if variant == "exact":
         N[c:] = exact(V[c:])
-    for _ in range(STEPS if variant.startswith("gauss") else 0):
+    if variant == "mismatch":
+        from curvejax.geometry import vertex_normals
+
+        own = vertex_normals(V, F)
+        N = unit(np.vstack([N_c, own[c:] + lu.solve(-(Q_fc @ (N_c - own[:c])))]))
+    for _ in range(STEPS if variant.startswith(("gauss", "codazzi")) else 0):
         D = (L @ N) / M[:, None]
         e = np.sum(D * N, 1)
         if variant == "gauss-clip":
@@ -103,6 +134,10 @@ def propagated(variant, V, N_c, L, M, lu, Q_fc, c, near, exact=None):
             Ln = sp.csr_matrix(L)[near]
             e[near] = spl.spsolve(Ln[:, near].tocsc(), -(Ln[:, ~near] @ e[~near]))
         T = e[:, None] * N
+        if variant == "codazzi":
+            h = np.sum(np.asarray(mean_curvature_vectors(V, N, F, M, len(V))) * N, 1)
+            g = vertex_gradient(V, F, h)
+            T += g - np.sum(g * N, 1, keepdims=True) * N
         if variant == "gauss-far":
             T[near] = 0.0
         N = unit(np.vstack([N_c, lu.solve(-(Q_fc @ N_c) + (L @ T)[c:])]))
@@ -114,11 +149,46 @@ def one_round(variant, V, problem, N_c, pattern, rim, near, exact=None):
     L, M = laplacian_and_areas(V[F], F, n, pattern)
     Q_ff, Q_fc = fixed_blocks(biharmonic_matrix(L, M), c)
     lu = spl.splu(Q_ff.tocsc())
-    N = propagated(variant, V, N_c, L, M, lu, Q_fc, c, near, exact)
+    N = propagated(variant, V, N_c, L, M, lu, Q_fc, c, near, exact, F)
     hvec = np.asarray(mean_curvature_vectors(V, N, F, M, n))
     H = np.asarray(targets_from_hvec(hvec, N, "signed", rim))
     X = np.vstack([problem.X_c, lu.solve(-(Q_fc @ problem.X_c) - (L @ H)[c:])])
     return normal_update(V, X, F)
+
+
+def hops_from_curves(F, n, c):
+    """``(n,)``: each vertex's distance in edges from the constrained ones ``0..c-1``."""
+    A = sp.csr_matrix((np.ones(F.size), (F.ravel(), np.roll(F, 1, 1).ravel())), shape=(n, n))
+    A = A + A.T
+    hops, front = np.where(np.arange(n) < c, 0, -1), np.arange(n) < c
+    while front.any():
+        front = (A @ front > 0) & (hops < 0)
+        hops[front] = hops.max() + 1
+    return hops
+
+
+def angle_rows(name, V, problem, N_c, pattern, exact):
+    """On the paper's surface ``V``: the RMS angle (degrees) between the truth's normals and
+    ``N*`` (``biharmonic``, ``gauss``) and the surface's own vertex normals (``surface``), by
+    distance from the curves in edges (:data:`HOP_BINS`)."""
+    from curvejax.geometry import vertex_normals
+
+    F, n, c = problem.F, problem.n, len(problem.X_c)
+    L, M = laplacian_and_areas(V[F], F, n, pattern)
+    Q_ff, Q_fc = fixed_blocks(biharmonic_matrix(L, M), c)
+    lu = spl.splu(Q_ff.tocsc())
+    fields = {v: propagated(v, V, N_c, L, M, lu, Q_fc, c, None) for v in ("biharmonic", "gauss")}
+    fields["surface"] = vertex_normals(V, F)
+    truth, hops = exact(V), hops_from_curves(F, n, c)
+    rows = []
+    for field, N in fields.items():
+        a = np.degrees(np.arccos(np.clip(np.sum(N * truth, 1), -1.0, 1.0)))
+        for lo, hi in HOP_BINS:
+            inside = (hops >= lo) & (hops <= hi)
+            if inside.any():
+                rows.append(dict(network=name, field=field, hops=f"{lo}-{hi}", vertices=int(inside.sum()),
+                                 rms_angle=float(np.sqrt(np.mean(a[inside] ** 2)))))
+    return rows
 
 
 def rows_for(name, net, distance):
@@ -130,6 +200,7 @@ def rows_for(name, net, distance):
     pattern = LaplacianPattern.of(F, n)
     rim, near = pattern.open_boundary(), near_curves(F, n, c, RINGS)
     rows, exact = [], truth_normals(name)
+    angles = angle_rows(name, V0, problem, N_c, pattern, exact)
     for variant in VARIANTS:
         V, move = V0, largest_move(V_star, V0, F)
         for k in range(ROUNDS + 1):
@@ -139,15 +210,21 @@ def rows_for(name, net, distance):
             d = distance(V)
             rows.append(dict(network=name, variant=variant, round=k, rms=float(np.sqrt(np.mean(d**2))),
                              max=float(d.max()), move=move))
-    return rows
+    return rows, angles
 
 
 def run(quick: bool, out):
     from curvejax import examples
 
     names = ("sphere", "torus", "spot") if quick else ANALYTIC + examples.REAL_SHAPES
-    rows = [r for name, (net, d) in with_truth(names).items() for r in rows_for(name, net, d)]
+    rows, angles = [], []
+    for name, (net, d) in with_truth(names).items():
+        r, a = rows_for(name, net, d)
+        rows += r
+        angles += a
     write_csv(out / "refinement_normals.csv", rows)
+    write_csv(out / "refinement_normals_angles.csv", angles)
+    print_rows(angles)
     return rows
 
 
