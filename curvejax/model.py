@@ -140,13 +140,28 @@ class Problem:
         per-patch planar coordinates as the first Laplacian's geometry, and the nodes hard."""
         tess, rs = disc.tessellation, disc.resampling
         edges = np.concatenate([np.stack([g.vertices[:-1], g.vertices[1:]], 1) for g in rs.segments])
-        return cls(tess.F, tess.uv, len(tess.V0), rs.points, rs.S, rs.n_nodes, edges)
+        return cls(tess.F, planar_corners(tess, rs.points), len(tess.V0), rs.points, rs.S, rs.n_nodes, edges)
 
     @cached_property
     def pattern(self) -> LaplacianPattern:
         """The sparsity of the Laplacian of ``F``, made once: every model built on this problem
         (the paper's and each refinement round's) shares it."""
         return LaplacianPattern.of(self.F, self.n)
+
+
+def planar_corners(tess, X_c: np.ndarray) -> np.ndarray:
+    """``(m,3,3)``: the geometry the first (planar) Laplacian takes its weights from, each
+    face's corners in its patch's plane (``tess.uv``, padded with a zero third coordinate),
+    except the faces whose three corners are curve vertices (``X_c (c,3)``): their shape is
+    known exactly, and they take it. Laid flat, three samples along a curve can make a sliver
+    that their own triangle is not (a projected angle of 0.1 degrees on the bored bunny, where
+    the triangle has more than 2), and its huge cotangent enters the Laplacian of the curve
+    vertex it shares with the next patch, whose ``V*`` the biharmonic energy then throws
+    off the shape to cancel it."""
+    C = np.concatenate([tess.uv, np.zeros(tess.uv.shape[:2] + (1,))], axis=2)
+    known = (tess.F < len(X_c)).all(axis=1)
+    C[known] = X_c[tess.F[known]]
+    return C
 
 
 # -- the continuous part --------------------------------------------------------------------

@@ -233,3 +233,31 @@ def test_cow_front_is_an_open_network_on_its_truth():
     assert metrics.point_mesh_distance(net.points, truth.vertices, truth.faces).max() < 1e-12
     assert curvejax.discretize(net).cycles.euler_characteristic == 1
     assert all("meets no other curve" in line for line in truth.left_out)
+
+
+def test_bored_bunny_stays_on_its_truth_where_a_curve_triangle_lies_flat_as_a_sliver():
+    """At 1.5x its spacing the bored bunny's tessellation has a face of three curve vertices
+    that its patch's plane flattens to a 0.16-degree sliver (its own triangle is not one). Its
+    planar cotangent, in the Laplacian of the node it shares with the next patch, threw that
+    patch's ``V*`` up to 18% of the diagonal off the shape; with the face's own geometry
+    (``model.planar_corners``) every vertex of the paper's surface stays within 3.5%."""
+    pytest.importorskip("pymeshlab")
+    from curvejax.model import Problem
+
+    net, truth = ex.real_shape("bunny-bored")
+    h = 1.5 * net.median_spacing()
+    disc = curvejax.discretize(net, h)
+    uv, F, c = disc.tessellation.uv, disc.tessellation.F, len(disc.resampling.points)
+    flat = np.stack([np.cross(uv[:, (k + 1) % 3] - uv[:, k], uv[:, (k + 2) % 3] - uv[:, k])
+                     for k in range(3)], 1)
+    sides = np.linalg.norm(uv - np.roll(uv, 1, axis=1), axis=2)
+    # the sine of each face's smallest planar angle: 2 A / (longest side * the next one)
+    s = np.abs(flat[:, 0]) / np.sort(sides, 1)[:, 1:].prod(1)
+    sliver = (s < np.sin(np.radians(0.5))) & (F < c).all(1)
+    assert sliver.any()  # the case this test is for
+    corners = Problem.of(disc).corners
+    np.testing.assert_array_equal(corners[sliver], disc.resampling.points[F[sliver]])
+    with pytest.warns(UserWarning, match="folded"):
+        s = curvejax.surface(net, spacing=h, refine=0)
+    d = metrics.percent_distance(s.vertices, truth.vertices, truth.faces)
+    assert d.max() < 3.5
