@@ -41,7 +41,7 @@ from .energy import EnergySystem, energy_matrices, energy_system, soft_matrix, s
 from .errors import NetworkError, SolveError, SpacingError
 from .geometry import normalize
 from .network import CurveNetwork
-from .operators import LaplacianPattern, laplacian_and_areas, voronoi_areas
+from .operators import LaplacianPattern, cotangents, laplacian_and_areas, voronoi_areas
 from .options import HOST_BASELINES, Options
 from .propagate import biharmonic_matrix, propagate, propagate_normals
 from .refine import Rounds, largest_move, normal_update, refined, rounds_taken, taken
@@ -49,7 +49,7 @@ from .resample import Resampling, resample, round_up
 from .solvers import (SolvedProduct, min_quad_with_fixed, raised_as_solve_error, shared_analyses,
                       solver_of)
 from .sparse import SparseMap
-from .tessellate import Tessellation, least_spacing, patches_area, tessellate
+from .tessellate import MIN_ANGLE, Tessellation, least_spacing, patches_area, tessellate
 
 # -- the discrete part ----------------------------------------------------------------------
 
@@ -149,17 +149,25 @@ class Problem:
         return LaplacianPattern.of(self.F, self.n)
 
 
-def planar_corners(tess, X_c: np.ndarray) -> np.ndarray:
+def planar_corners(tess: Tessellation, X_c: np.ndarray) -> np.ndarray:
     """``(m,3,3)``: the geometry the first (planar) Laplacian takes its weights from, each
     face's corners in its patch's plane (``tess.uv``, padded with a zero third coordinate),
-    except the faces whose three corners are curve vertices (``X_c (c,3)``): their shape is
-    known exactly, and they take it. Laid flat, three samples along a curve can make a sliver
-    that their own triangle is not (a projected angle of 0.1 degrees on the bored bunny, where
-    the triangle has more than 2), and its huge cotangent enters the Laplacian of the curve
-    vertex it shares with the next patch, whose ``V*`` the biharmonic energy then throws
-    off the shape to cancel it."""
+    except the faces whose three corners are curve vertices (at ``X_c (c,3)``) and whose
+    smallest planar angle is under Triangle's bound (``tessellate.MIN_ANGLE``, less a degree
+    for rounding): those take their own triangle, which the curves give exactly.
+
+    Triangle meets its bound wherever it may add points; a face of three curve vertices it
+    cannot split, so where the projection squeezes the boundary it stays a sliver that the
+    surface's triangle is not (0.1 degrees laid flat on the bored bunny, more than 2 in 3D).
+    Its huge cotangent enters the Laplacian of the curve vertex it shares with the next patch,
+    and the biharmonic energy throws that patch's ``V*`` off the shape to cancel it. Faces
+    that meet the bound keep their planar shape, which the rest of their patch is consistent
+    with (taking every curve face's own triangle changed the torus's triharmonic baseline).
+    """
     C = np.concatenate([tess.uv, np.zeros(tess.uv.shape[:2] + (1,))], axis=2)
-    known = (tess.F < len(X_c)).all(axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        squeezed = cotangents(C, np).max(axis=1) > 1.0 / np.tan(np.radians(MIN_ANGLE - 1.0))
+    known = squeezed & (tess.F < len(X_c)).all(axis=1)
     C[known] = X_c[tess.F[known]]
     return C
 

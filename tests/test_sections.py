@@ -240,7 +240,7 @@ def test_bored_bunny_stays_on_its_truth_where_a_curve_triangle_lies_flat_as_a_sl
     that its patch's plane flattens to a 0.16-degree sliver (its own triangle is not one). Its
     planar cotangent, in the Laplacian of the node it shares with the next patch, threw that
     patch's ``V*`` up to 18% of the diagonal off the shape; with the face's own geometry
-    (``model.planar_corners``) every vertex of the paper's surface stays within 3.5%."""
+    (``model.planar_corners``: it is under Triangle's bound) every vertex of the paper's surface stays within 3.5%."""
     pytest.importorskip("pymeshlab")
     from curvejax.model import Problem
 
