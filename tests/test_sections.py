@@ -248,11 +248,11 @@ def test_bored_bunny_stays_on_its_truth_where_a_curve_triangle_lies_flat_as_a_sl
     h = 1.5 * net.median_spacing()
     disc = curvejax.discretize(net, h)
     uv, F, c = disc.tessellation.uv, disc.tessellation.F, len(disc.resampling.points)
-    flat = np.stack([np.cross(uv[:, (k + 1) % 3] - uv[:, k], uv[:, (k + 2) % 3] - uv[:, k])
-                     for k in range(3)], 1)
+    a, b = uv[:, 1] - uv[:, 0], uv[:, 2] - uv[:, 0]
+    twice_area = np.abs(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
     sides = np.linalg.norm(uv - np.roll(uv, 1, axis=1), axis=2)
     # the sine of each face's smallest planar angle: 2 A / (longest side * the next one)
-    s = np.abs(flat[:, 0]) / np.sort(sides, 1)[:, 1:].prod(1)
+    s = twice_area / np.sort(sides, 1)[:, 1:].prod(1)
     sliver = (s < np.sin(np.radians(0.5))) & (F < c).all(1)
     assert sliver.any()  # the case this test is for
     corners = Problem.of(disc).corners
