@@ -97,7 +97,7 @@ def discretize(net: CurveNetwork, spacing: float | None = None) -> Discretizatio
     cut = net.lines.cut_short() if net.lines is not None else ""
     if tess.fallback:
         warnings.warn(f"{where}patches {list(tess.fallback)} folded when projected on their planes "
-                      "and were embedded on a circle instead; the surface there may be poor"
+                      f"and were {tess.how_laid()}; the surface there may be poor"
                       + (f" ({cut})" if cut else ""), stacklevel=2)
     elif cut:
         warnings.warn(where + cut, stacklevel=2)

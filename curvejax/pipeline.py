@@ -38,7 +38,7 @@ class Surface:
     ``constrained (c,)`` the curve vertex ids, ``normals (n,3)`` the propagated ``N*``,
     ``initial_vertices (n,3)`` ``V*``, ``mean_curvature (n,)`` the ``h`` of formula (1) that
     guided the solve, ``timings`` seconds per stage, ``options`` the options used,
-    ``fallback`` the patches whose projection folded (embedded on a circle instead).
+    ``fallback`` the patches whose projection folded (laid flat otherwise: ``Tessellation.how_laid``).
     :meth:`save` writes the mesh with its per-vertex data; ``repr`` shows sizes and key
     figures, not the arrays.
     """
@@ -118,7 +118,7 @@ class Surface:
             figures.append(f"|V - V*| max {move.max():.3g}")
         figures.append(f"{sum(self.timings.values()):.2f} s")
         if self.fallback:
-            figures.append(f"patches {list(self.fallback)} embedded on a circle")
+            figures.append(f"patches {list(self.fallback)} laid flat otherwise (folded on their planes)")
         arrays = " ".join(f"{k} {tuple(np.shape(getattr(self, k)))}" for k in
                           ("vertices", "faces", "constrained", "normals", "initial_vertices",
                            "mean_curvature"))

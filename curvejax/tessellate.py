@@ -4,10 +4,12 @@ Each cycle is projected onto its plane (mean position, mean unit normal of its r
 points) and triangulated by Shewchuk's Triangle with quality triangles, an area bound from the
 spacing ``h``, and no Steiner points on the boundary, so that neighbouring patches share exactly
 the curve vertices. When the projection is not a simple counter-clockwise polygon (it folds
-over), the cycle is instead embedded injectively on a circle by arc length, and the patch is
-listed in ``Tessellation.fallback``. A patch that cannot be triangulated either way (its
-boundary vertices coincide once laid flat, or Triangle's mesh is not bounded by the polygon)
-raises a :class:`~curvejax.errors.NetworkError` naming its cycle by nodes and curves.
+over), the cycle is instead laid flat by developing its boundary (:func:`_developed`: its
+turning in the surface's tangent planes, edge lengths kept as far as closing allows), or where
+that folds or cannot be triangulated, on a circle by arc length; the patch is listed in
+``Tessellation.fallback``. A patch that cannot be triangulated any of these ways (its boundary
+vertices coincide once laid flat, or Triangle's mesh is not bounded by the polygon) raises a
+:class:`~curvejax.errors.NetworkError` naming its cycle by nodes and curves.
 
 The merged mesh numbers the ``c`` curve vertices first (the resampled network's order), then the
 free vertices patch by patch. Triangles are counter-clockwise seen from the side the normals
@@ -42,13 +44,16 @@ _AREA_PER_VERTEX = 0.85
 
 @dataclass(frozen=True)
 class Patch:
-    """One patch's projection plane: ``origin (3,)`` and the frame ``e1, e2, normal (3,)``."""
+    """One patch's projection plane: ``origin (3,)`` and the frame ``e1, e2, normal (3,)``;
+    ``fallback``: its projection folded; ``laid``: how it was laid flat, ``"plane"`` (projected),
+    ``"developed"`` (:func:`_developed`) or ``"circle"`` (:func:`_circle`)."""
 
     origin: np.ndarray
     e1: np.ndarray
     e2: np.ndarray
     normal: np.ndarray
     fallback: bool
+    laid: str = "plane"
 
 
 @dataclass(frozen=True)
@@ -70,8 +75,17 @@ class Tessellation:
 
     @property
     def fallback(self) -> tuple[int, ...]:
-        """The patches whose projection folded, embedded on a circle instead."""
+        """The patches whose projection folded, laid flat otherwise (``Patch.laid``)."""
         return tuple(i for i, p in enumerate(self.patches) if p.fallback)
+
+    def how_laid(self) -> str:
+        """How the :attr:`fallback` patches were laid flat, for messages: "laid flat by developing
+        their boundaries instead", with the ones put on a circle named, or "embedded on a circle
+        instead" when all were."""
+        circle = [i for i in self.fallback if self.patches[i].laid == "circle"]
+        if len(circle) == len(self.fallback):
+            return "embedded on a circle instead"
+        return "laid flat by developing their boundaries instead" + (f" ({circle} on a circle)" if circle else "")
 
     @property
     def constrained(self) -> np.ndarray:
@@ -102,12 +116,14 @@ def tessellate(rs: Resampling, cycles: Cycles) -> Tessellation:
     projected = [_project(rs.points[loop], rs.normals[loop]) for loop in cycles.loops]
     # The size guard first: the fold test below costs O(k^2) in the loop length.
     _check_size(sum(abs(_signed_area(uv)) for _, uv in projected), rs.spacing)
-    for i, (loop, (patch, uv)) in enumerate(zip(cycles.loops, projected)):
-        if patch.fallback or _folds(uv):
-            projected[i] = (replace(patch, fallback=True), _circle(rs.points[loop]))
     for pi, (loop, (patch, uv)) in enumerate(zip(cycles.loops, projected)):
         what = f"patch {pi} ({describe_cycle(rs, cycles.halfedges[pi])})"
-        points, local = _triangulate(uv, area, what, patch.fallback, lambda i: _vertex_name(rs, loop[i]))
+        name = lambda i, loop=loop: _vertex_name(rs, loop[i])  # noqa: E731
+        if not (patch.fallback or _folds(uv)):
+            points, local = _triangulate(uv, area, what, "plane", name)
+        else:
+            patch, uv, points, local = _laid_flat(rs.points[loop], rs.normals[loop], patch, area, what, name)
+            projected[pi] = (patch, uv)
         inner = points[len(loop) :]
         ids = np.concatenate([loop, np.arange(count, count + len(inner))])
         count += len(inner)
@@ -175,6 +191,59 @@ def _project(X: np.ndarray, N: np.ndarray) -> tuple[Patch, np.ndarray]:
     return Patch(origin, e1, e2, normal, length <= 1e-9), uv
 
 
+def _laid_flat(X: np.ndarray, N: np.ndarray, patch: Patch, area: float, what: str, name):
+    """A folded patch's loop ``X (k,3)`` with normals ``N (k,3)`` laid flat and triangulated:
+    ``(patch, uv (k,2), points, faces)``, developed (:func:`_developed`) where that gives a simple
+    polygon that Triangle meshes, else on the circle (whose errors are raised)."""
+    uv = _developed(X, N)
+    if uv is not None and not _folds(uv):
+        try:
+            return (replace(patch, fallback=True, laid="developed"), uv,
+                    *_triangulate(uv, area, what, "developed", name))
+        except NetworkError:
+            pass
+    uv = _circle(X)
+    return replace(patch, fallback=True, laid="circle"), uv, *_triangulate(uv, area, what, "circle", name)
+
+
+#: :func:`_developed` gives up (the circle is used) where closing the loop would shorten an edge
+#: to less than this fraction of its length.
+MIN_CLOSED_LENGTH = 0.2
+
+
+def _developed(X: np.ndarray, N: np.ndarray) -> np.ndarray | None:
+    """The loop ``X (k,3)``, with the surface's unit normals ``N (k,3)`` at its vertices, laid
+    flat by its own turning: ``uv (k,2)``, or ``None`` where it cannot be closed.
+
+    At each vertex the turning angle from the incoming to the outgoing edge is measured in the
+    tangent plane of its normal (the boundary's geodesic curvature, with the curves' corners at
+    the nodes). On a curved patch those angles do not sum to ``2 pi`` (Gauss-Bonnet: the
+    difference is the patch's total curvature); the difference is spread along the loop by arc
+    length, as the circle spreads all of the turning. The polygon of the edges' lengths and
+    these turnings is then closed with the least change of length, ``min sum (l'_i - l_i)^2 /
+    l_i`` subject to ``sum l'_i t_i = 0`` (``t_i`` the edges' directions). Intrinsic, so a rigid
+    motion of the input gives the same polygon; on a loop of geodesics without corners, the
+    circle. ``None`` where closing would shorten an edge below :data:`MIN_CLOSED_LENGTH` of its
+    length; the caller checks that the polygon is simple.
+    """
+    incoming, outgoing = X - np.roll(X, 1, axis=0), np.roll(X, -1, axis=0) - X
+    a = incoming - np.sum(incoming * N, axis=1, keepdims=True) * N
+    b = outgoing - np.sum(outgoing * N, axis=1, keepdims=True) * N
+    turn = np.arctan2(np.sum(N * np.cross(a, b), axis=1), np.sum(a * b, axis=1))
+    length = np.linalg.norm(outgoing, axis=1)  # edge i runs from vertex i to i + 1
+    share = 0.5 * (length + np.roll(length, 1))
+    turn += (2 * np.pi - turn.sum()) * share / share.sum()
+    phi = np.concatenate([[0.0], np.cumsum(turn[1:])])  # edge i's direction; edge 0 along u
+    t = np.stack([np.cos(phi), np.sin(phi)], axis=1)
+    # Lagrange: l' = l - l (t . lam) with (sum l t t^T) lam = sum l t
+    lam = np.linalg.solve((t * length[:, None]).T @ t, t.T @ length)
+    closed = length * (1.0 - t @ lam)
+    if (closed < MIN_CLOSED_LENGTH * length).any():
+        return None
+    uv = np.vstack([[0.0, 0.0], np.cumsum(closed[:-1, None] * t[:-1], axis=0)])
+    return uv - uv.mean(axis=0)
+
+
 def _circle(X: np.ndarray) -> np.ndarray:
     """The loop ``X (k,3)`` on a circle of its own length, by arc length: injective, convex."""
     step = np.linalg.norm(np.roll(X, -1, axis=0) - X, axis=1)
@@ -190,12 +259,12 @@ def _vertex_name(rs: Resampling, v: int) -> str:
     return f"a vertex of curve {seg.curve}"
 
 
-def _triangulate(uv: np.ndarray, area: float, what: str, fallback: bool,
+def _triangulate(uv: np.ndarray, area: float, what: str, laid: str = "plane",
                  name=str) -> tuple[np.ndarray, np.ndarray]:
     """Triangle's quality mesh of the polygon ``uv (k,2)``: ``(points (k+j,2), faces (t,3))``,
     the ``k`` polygon vertices first (none added on the boundary). In errors, ``what`` names the
-    patch and ``name(i)`` its ``i``-th vertex (default: ``i``); ``fallback`` says whether ``uv``
-    is its circle embedding.
+    patch and ``name(i)`` its ``i``-th vertex (default: ``i``); ``laid`` says how ``uv`` was laid
+    flat (``Patch.laid``).
 
     Triangle's refinement is not continuous in its input: a rounding-level change of the
     coordinates can change the mesh. So it is given the polygon in units of its RMS radius,
@@ -205,7 +274,8 @@ def _triangulate(uv: np.ndarray, area: float, what: str, fallback: bool,
     k = len(uv)
     scale = np.sqrt(np.mean(np.sum(uv**2, 1)))
     unit = np.round(uv / scale * _SNAP) / _SNAP
-    how = "on a circle (its projection on its plane folds)" if fallback else "on its plane"
+    how = {"plane": "on its plane", "developed": "by its boundary's turning (its projection on its plane folds)",
+           "circle": "on a circle (its projection on its plane folds)"}[laid]
     _, first, count = np.unique(unit, axis=0, return_index=True, return_counts=True)
     if (count > 1).any():
         i, j = np.flatnonzero(np.all(unit == unit[first[count > 1][0]], axis=1))[:2]

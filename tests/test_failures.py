@@ -230,7 +230,7 @@ def cut_lilium(tmp_path, lilium, ending: str):
 
 def test_cut_file_that_still_surfaces_warns(tmp_path, capsys, lilium):
     """Cut between two indices, curve 2 stops at 34, a sample of curve 0: a valid-looking network,
-    surfaced (status 0), with one warning: the folded patches were laid on a circle, and the last
+    surfaced (status 0), with one warning: the folded patches were developed flat, and the last
     line has no line break, the curve on it maybe incomplete."""
     path = cut_lilium(tmp_path, lilium, " 344 34")
     out = tmp_path / "cut.obj"
@@ -239,7 +239,7 @@ def test_cut_file_that_still_surfaces_warns(tmp_path, capsys, lilium):
     cut = ("line 409, the file's last, ends without a line break, as a file cut short does: if it "
            "was, curve 2 on that line is incomplete; check the end of the file")
     assert err == [f"warning: {path}: patches [0] folded when projected on their planes and were "
-                   f"embedded on a circle instead; the surface there may be poor ({cut})"]
+                   f"laid flat by developing their boundaries instead; the surface there may be poor ({cut})"]
     assert out.stat().st_size > 0
 
 

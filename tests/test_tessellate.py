@@ -21,8 +21,8 @@ from curvejax.errors import NetworkError, OptionError
 from curvejax.network import Curve, CurveNetwork
 from curvejax.model import discretize
 from curvejax.resample import MAX_VERTICES, resample
-from curvejax.tessellate import (_circle, _folds, _project, _self_intersects, _signed_area, _triangulate,
-                                 tessellate)
+from curvejax.tessellate import (_circle, _developed, _folds, _laid_flat, _project, _self_intersects,
+                                 _signed_area, _triangulate, tessellate)
 
 TABLE1_SPACING = 0.0255
 
@@ -281,11 +281,15 @@ def test_flat_curve_vertices_are_the_projections(sphere):
     np.testing.assert_allclose(V[F], proj, rtol=0, atol=SNAP)
 
 
-# -- the circle fallback -------------------------------------------------------------------
+# -- folded patches: developed, or on a circle -------------------------------------------------
 
 
 @pytest.mark.parametrize("reverse", [False, True])
-def test_folded_patch_falls_back_to_the_circle(reverse):
+def test_folded_patch_on_a_cylinder_is_laid_flat_as_the_unrolled_loop(reverse):
+    """The wrapped band's loop lies on the unit cylinder, which is developable: its boundary's
+    turning in the tangent planes sums to 2 pi and developing it gives the loop unrolled, the
+    points ``(theta, z)``, up to a rigid motion (measured: RMS 1.2e-4 of a loop of RMS radius
+    1.8, the chords' turning against the arcs'). The circle would not be."""
     d = discretize(wrapped_band(reverse=reverse), 0.05)
     t, rs = d.tessellation, d.resampling
     assert len(d.cycles.loops) == 1
@@ -293,25 +297,54 @@ def test_folded_patch_falls_back_to_the_circle(reverse):
     # The projection on the mean plane does cross itself (so the fallback is needed) ...
     _, uv = _project(rs.points[loop], rs.normals[loop])
     assert _self_intersects(uv)
-    # ... and the patch is flagged and embedded on the circle of the loop's length.
+    # ... and the patch is flagged and developed.
     assert t.fallback == (0,)
-    assert t.patches[0].fallback
-    V, F = t.flat_patches()
-    step = np.linalg.norm(np.diff(rs.points[np.r_[loop, loop[0]]], axis=0), axis=1)
-    radius = step.sum() / (2 * np.pi)
-    corner = np.stack([np.einsum("ij,j->i", V - t.patches[0].origin, t.patches[0].e1),
-                       np.einsum("ij,j->i", V - t.patches[0].origin, t.patches[0].e2)], 1)
-    on_rim = np.unique(F[t.F < t.n_constrained])
-    # On the circle up to the snapping of Triangle's input (2^-20 of the radius).
-    np.testing.assert_allclose(np.linalg.norm(corner[on_rim], axis=1), radius, rtol=SNAP)
-    assert np.linalg.norm(corner, axis=1).max() <= radius * (1 + SNAP)
+    assert t.patches[0].fallback and t.patches[0].laid == "developed"
+    X = rs.points[loop]
+    unrolled = np.stack([np.unwrap(np.arctan2(X[:, 1], X[:, 0])), X[:, 2]], 1)
+    flat = np.zeros((len(t.V0), 2))
+    flat[t.F.ravel()] = t.uv.reshape(-1, 2)
+    a, b = flat[loop] - flat[loop].mean(0), unrolled - unrolled.mean(0)
+    u, _, vt = np.linalg.svd(a.T @ b)
+    assert np.linalg.det(u @ vt) > 0  # a rotation: the orientation is kept
+    residual = np.sqrt(np.mean(np.sum((a @ (u @ vt) - b) ** 2, 1)))
+    assert residual < 5e-4 * np.sqrt(np.mean(np.sum(b**2, 1)))
     # Still a valid oriented disc bounded by the loop.
     assert check_oriented_manifold(t.F, len(t.V0)) == 1
     assert undirected(boundary_edges(t.F)) == undirected(segment_edges(rs, True))
     assert boundary_edges(t.F) == {(int(a), int(b)) for a, b in zip(loop, np.roll(loop, -1))}
-    a = cross2(t.uv[:, 1] - t.uv[:, 0], t.uv[:, 2] - t.uv[:, 0])
-    assert np.all(a > 0)
+    c = cross2(t.uv[:, 1] - t.uv[:, 0], t.uv[:, 2] - t.uv[:, 0])
+    assert np.all(c > 0)
     assert np.array_equal(t.V0[: t.n_constrained], rs.points)
+
+
+def test_developing_a_planar_polygon_gives_it_back():
+    """In the plane the turning is the polygon's own and sums to 2 pi: nothing to spread or
+    close, and the polygon comes back to rounding."""
+    k = 7
+    angle = np.sort(np.random.default_rng(0).uniform(0, 2 * np.pi, k))
+    P = np.stack([2 * np.cos(angle), np.sin(angle), 0 * angle], 1)
+    uv = _developed(P, np.tile([0, 0, 1.0], (k, 1)))
+    a, b = uv - uv.mean(0), P[:, :2] - P[:, :2].mean(0)
+    u, _, vt = np.linalg.svd(a.T @ b)
+    np.testing.assert_allclose(a @ (u @ vt), b, atol=1e-12)
+
+
+def test_a_loop_that_cannot_be_developed_goes_on_the_circle():
+    """A figure eight in the plane turns by 0 in all: spreading 2 pi over it and closing it would
+    shorten edges to nothing, so it is not developed, and :func:`_laid_flat` puts it on the
+    circle of its length."""
+    s = 2 * np.pi * np.arange(64) / 64
+    eight = np.stack([np.sin(s), np.sin(s) * np.cos(s), 0 * s], 1)
+    normals = np.tile([0, 0, 1.0], (64, 1))
+    assert _developed(eight, normals) is None
+    patch, _ = _project(eight, normals)
+    patch, uv, points, faces = _laid_flat(eight, normals, patch, 0.01, "patch 0", str)
+    assert patch.fallback and patch.laid == "circle"
+    np.testing.assert_array_equal(uv, _circle(eight))
+    # Triangle's input is snapped to 2^-20 of the polygon's RMS radius
+    np.testing.assert_allclose(points[:64], uv, rtol=0, atol=2.0**-20 * np.abs(uv).max())
+    assert len(faces) > 62
 
 
 def test_folded_patch_whose_circle_fails_names_its_cycle():
@@ -333,8 +366,8 @@ def test_triangle_splitting_a_crossing_boundary_is_an_error():
     bow = np.array([[0, 0], [1, 1], [1, 0], [0, 1.0]])
     with pytest.raises(NetworkError, match=r"^patch 7 could not be triangulated laid flat on its plane: "
                                            r"its boundary overlaps itself"):
-        _triangulate(bow, 0.01, "patch 7", False)
-    P, t = _triangulate(bow[[0, 2, 1, 3]], 0.01, "patch 7", False)
+        _triangulate(bow, 0.01, "patch 7", "plane")
+    P, t = _triangulate(bow[[0, 2, 1, 3]], 0.01, "patch 7", "plane")
     assert len(P) > 4 and np.array_equal(P[:4], bow[[0, 2, 1, 3]])
 
 
