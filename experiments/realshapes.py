@@ -22,8 +22,8 @@ the holes it cuts (truth to result). ``--quick``: depth 9 and point weights 1, 4
 0, 0.1, 0.2, and the figure at a lower resolution.
 
 Writes DIR/realshapes.csv (one row per shape: sizes, RMS and max distance of each method,
-the roughness of four (:data:`ANGLES_OF`), the error inside and outside the patches embedded on a
-circle (:func:`folded_split`), Poisson's distance from the curves, seconds), realshapes_poisson_sweep.csv,
+the roughness of four (:data:`ANGLES_OF`), the error inside and outside the patches whose projection
+folded (:func:`folded_split`), Poisson's distance from the curves, seconds), realshapes_poisson_sweep.csv,
 realshapes_trim_sweep.csv, realshapes_roughness.md (:func:`roughness_markdown`) and
 realshapes.png (rows: shapes; columns: ours, paper,
 biharmonic, triharmonic, Poisson; distance maps on one colour scale per row, set by ours, biharmonic and
@@ -162,8 +162,8 @@ def table(shapes: dict, results: dict, trims: dict) -> list[dict]:
 
 
 def folded_split(net, truth, ours, poisson) -> dict:
-    """Where the patches whose projection folded (``Tessellation.fallback``, embedded on a
-    circle) take the error: the share of ours' free vertices inside them
+    """Where the patches whose projection folded (``Tessellation.fallback``, laid flat
+    otherwise) take the error: the share of ours' free vertices inside them
     (``folded_vertices``), and for ours and Poisson the RMS distance (% of the diagonal) of
     the vertices there and elsewhere (``{method}_folded_rms``, ``{method}_other_rms``; a
     Poisson vertex is where its nearest vertex of ours is)."""
