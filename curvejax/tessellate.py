@@ -46,7 +46,8 @@ _AREA_PER_VERTEX = 0.85
 class Patch:
     """One patch's projection plane: ``origin (3,)`` and the frame ``e1, e2, normal (3,)``;
     ``fallback``: its projection folded; ``laid``: how it was laid flat, ``"plane"`` (projected),
-    ``"developed"`` (:func:`_developed`) or ``"circle"`` (:func:`_circle`)."""
+    ``"developed"`` (:func:`_developed`), ``"circle"`` (:func:`_circle`) or ``"given"`` (by
+    :func:`tessellate`'s ``layout``)."""
 
     origin: np.ndarray
     e1: np.ndarray
@@ -106,8 +107,14 @@ class Tessellation:
         return O + corner[:, :1] * E1 + corner[:, 1:] * E2, inverse.reshape(-1, 3)
 
 
-def tessellate(rs: Resampling, cycles: Cycles) -> Tessellation:
-    """Triangulate every cycle of ``cycles`` and merge them into one mesh (see module doc)."""
+def tessellate(rs: Resampling, cycles: Cycles, layout=None) -> Tessellation:
+    """Triangulate every cycle of ``cycles`` and merge them into one mesh (see module doc).
+
+    ``layout(i, X (k,3), N (k,3)) -> uv (k,2) | None``, optional, lays cycle ``i`` (its
+    resampled points and normals) flat in its own way (``Patch.laid == "given"``), for
+    experiments with the planar domain (``experiments/layouts.py``); ``None``, or a ``uv`` that
+    is not a simple counter-clockwise polygon, leaves the patch to the rule above.
+    """
     area = AREA_FACTOR * rs.spacing**2
     c = len(rs.points)
     V = [rs.points]
@@ -119,7 +126,12 @@ def tessellate(rs: Resampling, cycles: Cycles) -> Tessellation:
     for pi, (loop, (patch, uv)) in enumerate(zip(cycles.loops, projected)):
         what = f"patch {pi} ({describe_cycle(rs, cycles.halfedges[pi])})"
         name = lambda i, loop=loop: _vertex_name(rs, loop[i])  # noqa: E731
-        if not (patch.fallback or _folds(uv)):
+        given = None if layout is None else layout(pi, rs.points[loop], rs.normals[loop])
+        if given is not None and not _folds(given):
+            patch, uv = replace(patch, fallback=False, laid="given"), np.asarray(given, float)
+            points, local = _triangulate(uv, area, what, "given", name)
+            projected[pi] = (patch, uv)
+        elif not (patch.fallback or _folds(uv)):
             points, local = _triangulate(uv, area, what, "plane", name)
         else:
             patch, uv, points, local = _laid_flat(rs.points[loop], rs.normals[loop], patch, area, what, name)
@@ -275,7 +287,8 @@ def _triangulate(uv: np.ndarray, area: float, what: str, laid: str = "plane",
     scale = np.sqrt(np.mean(np.sum(uv**2, 1)))
     unit = np.round(uv / scale * _SNAP) / _SNAP
     how = {"plane": "on its plane", "developed": "by its boundary's turning (its projection on its plane folds)",
-           "circle": "on a circle (its projection on its plane folds)"}[laid]
+           "circle": "on a circle (its projection on its plane folds)",
+           "given": "as the caller laid it"}[laid]
     _, first, count = np.unique(unit, axis=0, return_index=True, return_counts=True)
     if (count > 1).any():
         i, j = np.flatnonzero(np.all(unit == unit[first[count > 1][0]], axis=1))[:2]

@@ -470,3 +470,43 @@ def test_discretize_at_a_tiny_spacing_is_refused_before_resampling(monkeypatch):
     monkeypatch.setattr(rsm, "_segment_resampling", resampled)
     with pytest.raises(OptionError, match=r"use a spacing of [0-9.e+-]+ or more"):
         discretize(ex.sphere(), 1e-5)
+
+
+def test_a_given_layout_is_triangulated_as_given_and_a_folding_one_left_to_the_rule(sphere):
+    rs, cycles = sphere.resampling, sphere.cycles
+
+    def layout(i, X, N):  # patch 0 on a circle twice its length; patch 1 clockwise (folds)
+        return 2 * _circle(X) if i == 0 else (_circle(X) * [1, -1] if i == 1 else None)
+
+    t = tessellate(rs, cycles, layout)
+    assert [p.laid for p in t.patches[:3]] == ["given", "plane", "plane"]
+    assert t.fallback == ()
+    given = 2 * _circle(rs.points[cycles.loops[0]])
+    mine = t.face_patch == 0
+    corners, uv = t.F[mine].ravel(), t.uv[mine].reshape(-1, 2)
+    for k, v in enumerate(cycles.loops[0]):
+        np.testing.assert_allclose(uv[corners == v], given[k][None].repeat((corners == v).sum(), 0),
+                                   atol=1e-5 * np.abs(given).max())
+    # the rest is the rule's: patch 2's mesh as without the hook
+    plain = tessellate(rs, cycles)
+    np.testing.assert_array_equal(t.uv[t.face_patch == 2], plain.uv[plain.face_patch == 2])
+
+
+def test_developing_every_sphere_patch_brings_the_paper_surface_closer_to_the_sphere():
+    """The projection's bias does not fall with the spacing (``experiments/layouts.py``): at
+    spacing 0.05 developing the octants (``layout``) more than halves the RMS distance to the
+    unit sphere (closed form)."""
+    from curvejax import metrics
+    from curvejax.model import Discretization, Problem, solve_problem
+    from curvejax.options import Options
+
+    projected = discretize(ex.sphere(), 0.05)
+    rs, cycles = projected.resampling, projected.cycles
+    developed = Discretization(projected.network, rs, cycles,
+                               tessellate(rs, cycles, lambda i, X, N: _developed(X, N)))
+    assert {p.laid for p in developed.tessellation.patches} == {"given"}
+    rms = []
+    for disc in (projected, developed):
+        V = solve_problem(Problem.of(disc), disc.network.normals, Options(refine=0)).vertices
+        rms.append(np.sqrt(np.mean(metrics.sphere_distance(V) ** 2)))
+    assert rms[1] < 0.5 * rms[0]
