@@ -775,6 +775,7 @@ def _sample_mesh(name: str):
     """The truth mesh ``(V, F)`` of a shape made from pymeshlab's sample meshes."""
     try:
         import pymeshlab
+        from threadpoolctl import threadpool_limits
     except ImportError as e:
         raise OptionError(f"the real shape {name!r} is made from pymeshlab's sample meshes; "
                           "pip install 'curvejax[poisson]'") from e
@@ -798,9 +799,13 @@ def _sample_mesh(name: str):
             # The bore's rim is a right-angled crease, across which interpolated normals
             # turn by more than 90 degrees between two samples: a remesh to even triangles and
             # Taubin smoothing (no shrinking) round it off, as a machined part's chamfer would.
-            ms.meshing_isotropic_explicit_remeshing(targetlen=pymeshlab.PercentageValue(0.5),
-                                                    featuredeg=180.0)
-            ms.apply_coord_taubin_smoothing(stepsmoothnum=20)
+            # MeshLab's remeshing runs OpenMP threads whose races change its mesh from run to
+            # run (44089 or 44100 vertices from the same input, about one run in five): one
+            # thread makes it the same every time.
+            with threadpool_limits(limits=1, user_api="openmp"):
+                ms.meshing_isotropic_explicit_remeshing(targetlen=pymeshlab.PercentageValue(0.5),
+                                                        featuredeg=180.0)
+                ms.apply_coord_taubin_smoothing(stepsmoothnum=20)
     else:  # cow-front
         import igl
 
