@@ -7,7 +7,9 @@ default, 1.5x and 0.75x it; ``--quick``: the default only), the distance from ev
 vertex to the truth in % of the truth's bounding-box diagonal (RMS and max) for the paper's
 one-shot surface (``refine=0``) and for ``refine=5`` (rounds stop early by
 ``refine.taken``), the rounds taken, the largest move of each round tried (in mean edge
-lengths) and the seconds of each (warm: the one-shot surface compiled beforehand). Networks: Table 1's sphere and torus, the ellipsoid of
+lengths), the first round's largest move in % of the network's bounding-box diagonal
+(``first move %``: unlike the moves in edge lengths, the same at every spacing) and the
+seconds of each (warm: the one-shot surface compiled beforehand). Networks: Table 1's sphere and torus, the ellipsoid of
 Figure 6 (truth: a fine mesh of it), the same ellipsoid cut by three tilted planes through its
 centre (``examples.tilted_ellipsoid``: sections that are not lines of curvature), and the real
 shapes of ``examples.real_shape`` (spot and
@@ -51,12 +53,17 @@ def table(name, net, distance, factor) -> dict:
         s = curvejax.surface(net, spacing=h, refine=refine)
         seconds = time.perf_counter() - t
         d = distance(s.vertices)
+        if not refine:
+            edge = float(np.linalg.norm(s.vertices[s.faces] - s.vertices[np.roll(s.faces, 1, axis=1)],
+                                        axis=2).mean())
         key = "refined" if refine else "oneshot"
         row.update({f"{key}_rms": float(np.sqrt(np.mean(d**2))), f"{key}_max": float(d.max()),
                     f"{key}_seconds": seconds})
         if refine:
+            diagonal = float(np.linalg.norm(np.ptp(net.points, axis=0)))
             row.update(n_vertices=len(s.vertices), rounds=rounds_taken(s.refinement),
-                       moves=" ".join(f"{m:.3g}" for m in s.refinement))
+                       moves=" ".join(f"{m:.3g}" for m in s.refinement),
+                       first_move_diagonal=100 * s.refinement[1] * edge / diagonal)
     return row
 
 
@@ -94,12 +101,14 @@ def worst_triangle(V, F) -> float:
 
 def markdown(rows) -> str:
     head = ("| network | spacing | vertices | one-shot RMS % | max % | refined RMS % | max % | rounds "
-            "| moves | seconds (one-shot / refined) |\n|---|---|---|---|---|---|---|---|---|---|\n")
+            "| moves | first move % | seconds (one-shot / refined) |\n"
+            "|---|---|---|---|---|---|---|---|---|---|---|\n")
     return head + "".join(
         f"| {r['network']} | {r['spacing']:.4g} | {r['error']} |\n" if "error" in r else
         f"| {r['network']} | {r['spacing']:.4g} | {r['n_vertices']} | {r['oneshot_rms']:.4f} | "
         f"{r['oneshot_max']:.3f} | {r['refined_rms']:.4f} | {r['refined_max']:.3f} | {r['rounds']} | "
-        f"{r['moves']} | {r['oneshot_seconds']:.2f} / {r['refined_seconds']:.2f} |\n" for r in rows)
+        f"{r['moves']} | {r['first_move_diagonal']:.3f} | {r['oneshot_seconds']:.2f} / "
+        f"{r['refined_seconds']:.2f} |\n" for r in rows)
 
 
 def run(quick: bool, out):
