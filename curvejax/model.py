@@ -65,9 +65,10 @@ class Discretization:
     timings: dict = field(default_factory=dict)
 
 
-def discretize(net: CurveNetwork, spacing: float | None = None) -> Discretization:
+def discretize(net: CurveNetwork, spacing: float | None = None, layout=None) -> Discretization:
     """Resample ``net`` at ``spacing`` (default: its median sample spacing), find its cycles and
-    tessellate them (Sections 3.2, 3.3).
+    tessellate them (Sections 3.2, 3.3; ``layout``: :func:`~curvejax.tessellate.tessellate`'s
+    hook, for experiments with the patches' planar domain).
 
     The stages' :class:`NetworkError` name input points and curves; they leave here naming the
     network's file and line too (:meth:`CurveNetwork.locate`).
@@ -82,7 +83,7 @@ def discretize(net: CurveNetwork, spacing: float | None = None) -> Discretizatio
         cyc = find_cycles(rs)
         timings["cycles"] = time.perf_counter() - t
         t = time.perf_counter()
-        tess = tessellate(rs, cyc)
+        tess = tessellate(rs, cyc, layout)
         timings["tessellate"] = time.perf_counter() - t
     except NetworkError as e:
         raise net.locate(e) from None

@@ -68,11 +68,16 @@ def normal_update(V: np.ndarray, X: np.ndarray, F: np.ndarray) -> np.ndarray:
     return V + np.sum((X - V) * N, axis=1, keepdims=True) * N
 
 
+def mean_edge_length(V: np.ndarray, F: np.ndarray) -> float:
+    """The mean length of the faces' edges of the mesh ``V (n,3), F (m,3)`` (an inner edge
+    counted once per face): the unit of :func:`largest_move`."""
+    return float(np.linalg.norm(V[F] - V[np.roll(F, 1, axis=1)], axis=2).mean())
+
+
 def largest_move(V: np.ndarray, X: np.ndarray, F: np.ndarray) -> float:
     """The largest distance between a vertex of ``V`` and of ``X (n,3)``, in units of the mean
     edge length of the mesh ``V, F (m,3)`` (about the spacing of the network's mesh)."""
-    E = V[F] - V[np.roll(F, 1, axis=1)]
-    return float(np.linalg.norm(X - V, axis=1).max() / np.linalg.norm(E, axis=2).mean())
+    return float(np.linalg.norm(X - V, axis=1).max()) / mean_edge_length(V, F)
 
 
 # -- the rounds as a differentiable JAX map ------------------------------------------------------

@@ -6,8 +6,8 @@ The paper lays each patch flat by projecting it on its mean plane (Section 3.3),
 planar Laplacian of ``V*`` from that layout; curvejax develops the boundary only where the
 projection folds (``tessellate._developed``). Projection shrinks a curved patch towards its
 rim, so the layout is a distorted picture of the surface, and ``V*`` and everything computed on
-it inherit that. This script measures by how much, with :func:`curvejax.tessellate.tessellate`'s
-``layout`` hook, at the default spacing:
+it inherit that. This script measures by how much, with ``model.discretize``'s ``layout``
+hook (:func:`curvejax.tessellate.tessellate`'s), at the default spacing:
 
 - ``projected``: curvejax's rule (what every other table uses);
 - ``developed``: every patch developed by its boundary's turning, the Gauss-Bonnet deficit
@@ -29,22 +29,12 @@ import numpy as np
 from tqdm import tqdm
 
 from curvejax import tessellate as tess_module
-from curvejax.cycles import find_cycles
-from curvejax.model import Discretization, Problem, solve_problem
+from curvejax.model import Discretization, Problem, discretize, solve_problem
 from curvejax.options import Options
 from curvejax.refine import rounds_taken
-from curvejax.resample import resample
-from curvejax.tessellate import tessellate
 from _experiment import ANALYTIC, arguments, with_truth, write_csv
 
 LAYOUTS = ("projected", "developed", "conformal")
-
-
-def discretization(net, layout=None) -> Discretization:
-    """``model.discretize`` at the default spacing, with ``tessellate``'s ``layout`` hook."""
-    rs = resample(net, net.median_spacing())
-    cycles = find_cycles(rs)
-    return Discretization(net, rs, cycles, tessellate(rs, cycles, layout))
 
 
 def conformal(disc: Discretization, V: np.ndarray):
@@ -74,11 +64,11 @@ def developed(i, X, N):
 
 def rows_of(name, net, distance) -> list[dict]:
     rows = []
-    projected = discretization(net)
+    projected = discretize(net)
     paper = solve_problem(Problem.of(projected), net.normals, Options(refine=0)).vertices
     for layout in LAYOUTS:
         hook = {"projected": None, "developed": developed, "conformal": conformal(projected, paper)}[layout]
-        disc = projected if hook is None else discretization(net, hook)
+        disc = projected if hook is None else discretize(net, layout=hook)
         row = dict(network=name, layout=layout, n_vertices=len(disc.tessellation.V0))
         for key, refine in (("paper", 0), ("default", None)):
             s = solve_problem(Problem.of(disc), net.normals, Options(refine=refine))

@@ -35,7 +35,7 @@ from curvejax import examples
 from curvejax.errors import CurvejaxError
 from curvejax.operators import laplacian_and_areas
 from curvejax.model import Problem, build_model, discretize, evaluate
-from curvejax.refine import largest_move, normal_update, rounds_taken
+from curvejax.refine import largest_move, mean_edge_length, normal_update, rounds_taken
 from _experiment import ANALYTIC, arguments, print_rows, with_truth, write_csv
 
 ROUNDS = 5
@@ -53,9 +53,8 @@ def table(name, net, distance, factor) -> dict:
         s = curvejax.surface(net, spacing=h, refine=refine)
         seconds = time.perf_counter() - t
         d = distance(s.vertices)
-        if not refine:
-            edge = float(np.linalg.norm(s.vertices[s.faces] - s.vertices[np.roll(s.faces, 1, axis=1)],
-                                        axis=2).mean())
+        if not refine:  # the first round's moves are in the paper's surface's edge lengths
+            edge = mean_edge_length(s.vertices, s.faces)
         key = "refined" if refine else "oneshot"
         row.update({f"{key}_rms": float(np.sqrt(np.mean(d**2))), f"{key}_max": float(d.max()),
                     f"{key}_seconds": seconds})

@@ -497,13 +497,11 @@ def test_developing_every_sphere_patch_brings_the_paper_surface_closer_to_the_sp
     spacing 0.05 developing the octants (``layout``) more than halves the RMS distance to the
     unit sphere (closed form)."""
     from curvejax import metrics
-    from curvejax.model import Discretization, Problem, solve_problem
+    from curvejax.model import Problem, solve_problem
     from curvejax.options import Options
 
     projected = discretize(ex.sphere(), 0.05)
-    rs, cycles = projected.resampling, projected.cycles
-    developed = Discretization(projected.network, rs, cycles,
-                               tessellate(rs, cycles, lambda i, X, N: _developed(X, N)))
+    developed = discretize(ex.sphere(), 0.05, layout=lambda i, X, N: _developed(X, N))
     assert {p.laid for p in developed.tessellation.patches} == {"given"}
     rms = []
     for disc in (projected, developed):
