@@ -34,9 +34,6 @@ from curvejax.options import Options
 from curvejax.refine import rounds_taken
 from _experiment import ANALYTIC, arguments, with_truth, write_csv
 
-LAYOUTS = ("projected", "developed", "conformal")
-
-
 def conformal(disc: Discretization, V: np.ndarray):
     """The ``layout`` hook laying patch ``i`` of ``disc`` flat as the LSCM of its faces on the
     surface ``V (n,3)`` (two boundary vertices pinned, scaled to the part's area)."""
@@ -52,7 +49,7 @@ def conformal(disc: Discretization, V: np.ndarray):
         uv = igl.lscm(P, F, np.array([rim[0], far]), pins)[0][rim]
         if tess_module._signed_area(uv) < 0:  # LSCM's orientation is its own
             uv[:, 1] *= -1
-        area = 0.5 * np.linalg.norm(np.cross(P[F[:, 1]] - P[F[:, 0]], P[F[:, 2]] - P[F[:, 0]]), axis=1).sum()
+        area = 0.5 * igl.doublearea(P, F).sum()
         return (uv - uv.mean(0)) * np.sqrt(area / abs(tess_module._signed_area(uv)))
 
     return lay
@@ -66,8 +63,8 @@ def rows_of(name, net, distance) -> list[dict]:
     rows = []
     projected = discretize(net)
     paper = solve_problem(Problem.of(projected), net.normals, Options(refine=0)).vertices
-    for layout in LAYOUTS:
-        hook = {"projected": None, "developed": developed, "conformal": conformal(projected, paper)}[layout]
+    hooks = {"projected": None, "developed": developed, "conformal": conformal(projected, paper)}
+    for layout, hook in hooks.items():
         disc = projected if hook is None else discretize(net, layout=hook)
         row = dict(network=name, layout=layout, n_vertices=len(disc.tessellation.V0))
         for key, refine in (("paper", 0), ("default", None)):
