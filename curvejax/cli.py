@@ -316,8 +316,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help=_choice_help("weighting of energy (2)", ENERGY_HELP, d["energy"]))
     p.add_argument("--refine", type=int, default=d["refine"], metavar="ROUNDS",
                    help="at most this many refinement rounds after the paper's solve, each taking "
-                        "the metric, N* and formula (1) from the current surface; they stop once "
-                        "a round's step is out of proportion to the one before (0: the paper's "
+                        "the metric, N* and formula (1) from the current surface; none where the "
+                        "first moves the surface little for the network's size, and they stop "
+                        "once a round's step is out of proportion to the one before (0: the paper's "
                         f"surface; default: {ROUNDS} where they apply, method ours with laplacian "
                         "initial, none elsewhere)")
     p.add_argument("--stats", help="write sizes, timings and options to this .json file")

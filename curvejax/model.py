@@ -44,7 +44,7 @@ from .network import CurveNetwork
 from .operators import LaplacianPattern, cotangents, laplacian_and_areas, voronoi_areas
 from .options import HOST_BASELINES, Options
 from .propagate import biharmonic_matrix, propagate, propagate_normals
-from .refine import Rounds, largest_move, normal_update, refined, rounds_taken, taken
+from .refine import Rounds, largest_move, network_size, normal_update, refined, rounds_taken, taken
 from .resample import Resampling, resample, round_up
 from .solvers import (SolvedProduct, min_quad_with_fixed, raised_as_solve_error, shared_analyses,
                       solver_of)
@@ -228,9 +228,11 @@ def optimal_vertices(model: Model, H: jax.Array) -> jax.Array:
 def vertices_from_normals(model: Model, normals_in: jax.Array) -> jax.Array:
     """The whole continuous pipeline: input normals ``(P,3)`` -> output vertices ``(n,3)``,
     refined by ``model.rounds`` when it has them (``refine.refined``)."""
-    V = optimal_vertices(model, target_curvature_vectors(model, propagated_normals(model, normals_in)))
+    N_star = propagated_normals(model, normals_in)
+    H = target_curvature_vectors(model, N_star)
+    V = optimal_vertices(model, H)
     if model.rounds is not None:
-        V = refined(model.rounds, V, normalize(model.S @ normals_in))[0]
+        V = refined(model.rounds, V, normalize(model.S @ normals_in), N_star, jnp.sum(H * N_star, -1))[0]
     return V
 
 
@@ -365,14 +367,15 @@ def evaluate(model: Model, normals_in, timings: dict | None = None,
         _check_final(model, H, V)
     h = jnp.sum(H * N_star, -1)
     if model.rounds is not None:
-        V, N_star, h = clock("refine", _refined(model, jnp.asarray(normals_in), V))
+        V, N_star, h = clock("refine", _refined(model, jnp.asarray(normals_in), V, N_star, h))
     return Evaluation(np.asarray(V), np.asarray(N_star), np.asarray(model.V_star), np.asarray(h), timings)
 
 
 @jax.jit
-def _refined(model: Model, normals_in: jax.Array, V: jax.Array):
-    """``model.rounds`` from the surface ``V (n,3)``: ``(V, N*, h)`` (``refine.refined``)."""
-    return refined(model.rounds, V, normalize(model.S @ normals_in))
+def _refined(model: Model, normals_in: jax.Array, V: jax.Array, N_star: jax.Array, h: jax.Array):
+    """``model.rounds`` from the paper's surface ``V (n,3)``, ``N* (n,3)`` and ``h (n,)``:
+    ``(V, N*, h)`` (``refine.refined``)."""
+    return refined(model.rounds, V, normalize(model.S @ normals_in), N_star, h)
 
 
 def _check_final(model: Model, H, V):
@@ -384,9 +387,10 @@ def _check_final(model: Model, H, V):
 
 class Solution(NamedTuple):
     """:func:`solve_problem`'s result: the :class:`Evaluation`'s fields after the rounds taken
-    (``initial_vertices`` still ``V*``), and ``moves`` as for ``refine.taken``: the largest
-    vertex move of the paper's solve from ``V*``, then one per round tried, the last refused if
-    ``refine.taken`` says so (empty without rounds)."""
+    (``initial_vertices`` still ``V*``), and ``moves``: for each connected component of the mesh
+    (``LaplacianPattern.components``' labels), as for ``refine.taken``, the largest vertex move
+    (``refine.largest_move``) of the paper's solve from ``V*``, then one per round tried, the
+    last refused if ``refine.taken`` says so (empty without rounds)."""
 
     vertices: np.ndarray
     normals: np.ndarray
@@ -413,22 +417,33 @@ def refine_on_host(problem: Problem, normals_in, options: Options, rounds: int, 
     """Up to ``rounds`` refinement rounds from the paper's surface ``first`` (its ``V``, ``N*``
     and ``h``; ``V*`` the biharmonic surface it was solved from), each a model built on the
     current surface: ``(V (n,3), N* (n,3), h (n,), moves)``, ``moves`` as in :class:`Solution`.
-    They stop at the first round ``refine.taken`` refuses; their seconds are added to
+    Each connected component stops at the first of its rounds that ``refine.taken`` refuses,
+    keeping its surface while the others go on (the components are independent blocks of every
+    matrix, so each is surfaced as it would be alone); their seconds are added to
     ``first.timings["refine"]``."""
-    V, N_star, h, timings = first.vertices, first.normals, first.mean_curvature, first.timings
-    moves = [largest_move(first.initial_vertices, V, problem.F)] if rounds else []
+    V, N_star, h = (np.array(a) for a in (first.vertices, first.normals, first.mean_curvature))
+    timings, labels, c = first.timings, problem.pattern.components(), len(problem.X_c)
+    parts = [np.flatnonzero(labels == k) for k in range(labels.max() + 1)] if rounds else []
+    sizes = [network_size(problem.X_c[p[p < c]]) for p in parts]  # the curve vertices come first
+    moves = [[largest_move(first.initial_vertices[p], V[p], size)] for p, size in zip(parts, sizes)]
+    going = list(range(len(parts)))
     for _ in range(rounds):
+        if not going:
+            break
         t = time.perf_counter()
         model, _ = build_model(problem, options, initial=V)
         X, N_round, _, h_round, _ = evaluate(model, normals_in, {}, problem)
         del model
         X = normal_update(V, X, problem.F)
-        moves.append(largest_move(V, X, problem.F))
+        for k in list(going):
+            p = parts[k]
+            moves[k].append(largest_move(V[p], X[p], sizes[k]))
+            if taken(moves[k]):
+                V[p], N_star[p], h[p] = X[p], N_round[p], h_round[p]
+            else:
+                going.remove(k)
         timings["refine"] = timings.get("refine", 0.0) + time.perf_counter() - t
-        if not taken(moves):
-            break
-        V, N_star, h = X, N_round, h_round
-    return V, N_star, h, tuple(moves)
+    return V, N_star, h, tuple(map(tuple, moves))
 
 
 def with_rounds(model: Model, problem: Problem, normals_in, options: Options, rounds: int) -> Model:
@@ -439,8 +454,8 @@ def with_rounds(model: Model, problem: Problem, normals_in, options: Options, ro
     with shared_analyses():  # one analysis for every trial round's factor
         moves = refine_on_host(problem, normals_in, options, rounds,
                                evaluate(model, normals_in, {}, problem))[-1]
-    count = rounds_taken(moves)
-    if not count:
+    counts = [rounds_taken(m) for m in moves]
+    if not any(counts):
         return model
     return replace(model, rounds=Rounds.of(problem.F, problem.pattern,
-                                           problem.X_c, count, options.curvature))
+                                           problem.X_c, counts, options.curvature))

@@ -69,7 +69,7 @@ class Surface:
             # a solver given as an object (solvers.CG(...)) as its repr
             options={k: v if isinstance(v, (str, int, float, bool, type(None))) else repr(v)
                      for k, v in self.options.items()},
-            refinement_moves=[round(m, 6) for m in self.refinement],
+            refinement_moves=[[round(m, 6) for m in moves] for moves in self.refinement],
         )
 
     def vertex_data(self) -> dict[str, np.ndarray]:
@@ -159,8 +159,10 @@ def surface(net: CurveNetwork | str | os.PathLike, spacing: float | None = None,
     (``energy.py``; ours only). ``refine``: at most this many refinement rounds after the paper's
     solve (``refine.py``; ours with ``laplacian="initial"`` only); 0 gives the paper's surface,
     and None (the default) ``options.ROUNDS`` rounds where they apply, none elsewhere.
-    ``Surface.refinement`` records the largest vertex move of the paper's solve from ``V*`` and
-    of each round tried (``refine.taken``); ``Surface.options["refine"]`` the rounds allowed.
+    ``Surface.refinement`` records, for each connected component of the mesh, the largest vertex
+    move of the paper's solve from ``V*`` and of each round tried, in units of the component's
+    size (``refine.network_size``, ``refine.taken``); ``Surface.options["refine"]`` the rounds
+    allowed.
 
     The defaults are :class:`~curvejax.options.Options`'s (``tests/test_cli_help.py`` checks
     that they agree), which checks the values.

@@ -12,13 +12,20 @@ surface ``V``: cotangent weights and areas of ``V``, ``N*`` propagated with them
   the current surface's normals is kept (:func:`normal_update`), which leaves the sampling
   that the planar triangulation gave.
 - Where ``V*`` is close to the shape (analytic networks), a first round moves the surface by
-  less than an eighth of what the paper's solve moved ``V*`` by, and leaves it no better, often
-  slightly worse; where ``V*`` is far off (real shapes), it moves it by a quarter or more and
-  brings it closer. Those ratios hold at every spacing (a move measured in edge lengths would
-  grow as the spacing shrinks). A round is therefore taken only while the steps shrink
-  steadily, not abruptly: each at least :data:`STEP_RATIO` times the one before and no larger,
-  and at least :data:`MIN_FRACTION` of the paper's own step (:func:`taken`); the first refused
-  round stops them, keeping the previous surface.
+  little and leaves it no better, often slightly worse; where ``V*`` is far off (real shapes),
+  it moves it by much more and brings it closer. Measured against the network's size (the RMS
+  distance of its curve vertices from their centroid, :func:`network_size`), the two sets of
+  first moves lie well apart at every spacing (a move in edge lengths would grow as the
+  spacing shrinks, and one relative to the paper's own step from ``V*`` barely separates
+  them, since a far-off ``V*`` makes that step large too). The first round
+  is therefore taken only if it moves the surface by at least :data:`FIRST_STEP` of the
+  network's size (and no more than the paper's solve moved ``V*``), and later ones while the
+  steps shrink steadily, not abruptly: each at least :data:`STEP_RATIO` times the one before
+  and no larger, and at least :data:`MIN_FRACTION` of the paper's step (:func:`taken`). The
+  first refused round stops them, keeping the previous surface.
+
+Each connected component of the mesh takes its own rounds, by its own steps and size, so that
+a mesh of several is surfaced as each would be alone (as ``energy.py``'s scales are).
 """
 
 from __future__ import annotations
@@ -37,20 +44,27 @@ from .errors import SolveError
 from .geometry import dot, normalize, vertex_normals, vertex_normals_jax
 from .operators import _laplacian_values, voronoi_areas
 
-#: A round whose step (largest vertex move) is below this fraction of the step before it is not
-#: taken: the iteration was already at its fixed point to the method's accuracy (the ratios that
-#: set it: ``experiments/refinement.py``, ``paper_figs/refinement.md``).
+#: The first round is taken only if its step (largest vertex move) is at least this fraction of
+#: the network's size (:func:`network_size`): between the first steps of the analytic networks,
+#: where rounds do not help, and of the real shapes, where they do (``experiments/refinement.py``,
+#: ``paper_figs/refinement.md``).
+FIRST_STEP = 0.006
+#: A later round whose step is below this fraction of the step before it is not taken: the
+#: iteration was already at its fixed point to the method's accuracy.
 STEP_RATIO = 0.2
-#: Nor a round whose step is below this fraction of the paper's own (``V*`` to the solve).
+#: Nor a later round whose step is below this fraction of the paper's own (``V*`` to the solve).
 MIN_FRACTION = 0.05
 
 
 def taken(moves) -> bool:
-    """Whether the last round is taken, ``moves`` the largest vertex moves (:func:`largest_move`)
-    of the paper's solve from ``V*`` and then of each round so far: its step is no larger than
-    the one before, at least :data:`STEP_RATIO` of it and at least :data:`MIN_FRACTION` of the
-    paper's."""
+    """Whether the last round is taken, ``moves`` the largest vertex moves (:func:`largest_move`,
+    in units of the network's size) of the paper's solve from ``V*`` and then of each round so
+    far: its step is no larger than the one before, and for the first round at least
+    :data:`FIRST_STEP`, for a later one at least :data:`STEP_RATIO` of the step before and
+    :data:`MIN_FRACTION` of the paper's."""
     last, before = moves[-1], moves[-2]
+    if len(moves) == 2:
+        return FIRST_STEP <= last <= before
     return STEP_RATIO * before <= last <= before and last >= MIN_FRACTION * moves[0]
 
 
@@ -68,16 +82,18 @@ def normal_update(V: np.ndarray, X: np.ndarray, F: np.ndarray) -> np.ndarray:
     return V + np.sum((X - V) * N, axis=1, keepdims=True) * N
 
 
-def mean_edge_length(V: np.ndarray, F: np.ndarray) -> float:
-    """The mean length of the faces' edges of the mesh ``V (n,3), F (m,3)`` (an inner edge
-    counted once per face): the unit of :func:`largest_move`."""
-    return float(np.linalg.norm(V[F] - V[np.roll(F, 1, axis=1)], axis=2).mean())
+def network_size(X_c: np.ndarray) -> float:
+    """The RMS distance of the curve vertices ``X_c (c,3)`` from their centroid: the unit of
+    :func:`largest_move`, unchanged by a rigid motion (unlike an axis-aligned bounding box) and
+    by the spacing, up to the resampling of the curves."""
+    X_c = np.asarray(X_c)
+    return float(np.sqrt(np.mean(np.sum((X_c - X_c.mean(axis=0)) ** 2, axis=1))))
 
 
-def largest_move(V: np.ndarray, X: np.ndarray, F: np.ndarray) -> float:
-    """The largest distance between a vertex of ``V`` and of ``X (n,3)``, in units of the mean
-    edge length of the mesh ``V, F (m,3)`` (about the spacing of the network's mesh)."""
-    return float(np.linalg.norm(X - V, axis=1).max()) / mean_edge_length(V, F)
+def largest_move(V: np.ndarray, X: np.ndarray, size: float) -> float:
+    """The largest distance between a vertex of ``V (n,3)`` and of ``X (n,3)``, in units of
+    ``size`` (:func:`network_size`)."""
+    return float(np.linalg.norm(np.asarray(X) - np.asarray(V), axis=1).max()) / size
 
 
 # -- the rounds as a differentiable JAX map ------------------------------------------------------
@@ -126,7 +142,8 @@ class MetricSolves:
 class Rounds:
     """What :func:`refined` needs: the faces ``F (m,3)``, ``slot (m,12)`` and ``index (nnz,2)``
     of the Laplacian's pattern (``operators.LaplacianPattern``), the open-boundary vertices
-    ``rim (n,)``, the curve positions ``X_c (c,3)``; static: the host solves, how many rounds and
+    ``rim (n,)``, the curve positions ``X_c (c,3)``, the rounds ``count (n,)`` that each
+    vertex's component takes; static: the host solves, the most rounds any component takes and
     formula (1)'s ``curvature``. Hard constraints and the area energy (the defaults) only."""
 
     F: jax.Array
@@ -134,25 +151,36 @@ class Rounds:
     index: jax.Array
     rim: jax.Array
     X_c: jax.Array
+    count: jax.Array
     solves: MetricSolves = field(metadata=dict(static=True))
     rounds: int = field(metadata=dict(static=True))
     curvature: str = field(metadata=dict(static=True))
 
     @classmethod
-    def of(cls, F, pattern, X_c, rounds: int, curvature: str) -> "Rounds":
-        if rounds < 1:
-            raise ValueError(f"Rounds needs at least one round, got {rounds}")
+    def of(cls, F, pattern, X_c, counts, curvature: str) -> "Rounds":
+        """``counts (K,)``: the rounds of each connected component (``pattern.components()``'s
+        labels), at least one of them one or more."""
+        counts = np.asarray(counts, np.int64)
+        if counts.max(initial=0) < 1:
+            raise ValueError(f"Rounds needs at least one round, got {counts.tolist()}")
         return cls(jnp.asarray(F), jnp.asarray(pattern.slot),
                    jnp.asarray(np.stack([pattern.rows, pattern.cols], 1)),
                    jnp.asarray(pattern.open_boundary()), jnp.asarray(X_c),
-                   MetricSolves(pattern, len(X_c)), int(rounds), curvature)
+                   jnp.asarray(counts[pattern.components()]),
+                   MetricSolves(pattern, len(X_c)), int(counts.max()), curvature)
 
 
-def refined(r: Rounds, V: jax.Array, N_c: jax.Array):
+def refined(r: Rounds, V: jax.Array, N_c: jax.Array, N: jax.Array, h: jax.Array):
     """``(V (n,3), N* (n,3), h (n,))`` after ``r.rounds >= 1`` rounds (:func:`refine_round`)
-    from ``V`` with the curves' unit normals ``N_c (c,3)``; ``N*`` and ``h`` the last round's."""
-    for _ in range(r.rounds):
-        V, N, h = refine_round(r, V, N_c)
+    from ``V`` with the curves' unit normals ``N_c (c,3)``, each vertex's after the rounds of its
+    component (``r.count``): ``N* (n,3)`` and ``h (n,)`` of the paper's solve where it takes
+    none, else of its last round."""
+    for i in range(r.rounds):
+        V_i, N_i, h_i = refine_round(r, V, N_c)
+        # the components are independent blocks of every matrix: one that has stopped keeps
+        # its surface while the others go on
+        on = r.count > i
+        V, N, h = jnp.where(on[:, None], V_i, V), jnp.where(on[:, None], N_i, N), jnp.where(on, h_i, h)
     return V, N, h
 
 

@@ -71,7 +71,8 @@ def rows_of(name, net, distance) -> list[dict]:
             s = solve_problem(Problem.of(disc), net.normals, Options(refine=refine))
             d = distance(s.vertices)
             row.update({f"{key}_rms": float(np.sqrt(np.mean(d**2))), f"{key}_max": float(d.max())})
-        row["rounds"] = rounds_taken(s.moves)
+        (moves,) = s.moves  # every network here is one component
+        row["rounds"] = rounds_taken(moves)
         rows.append(row)
     return rows
 

@@ -6,9 +6,9 @@
 default, 1.5x and 0.75x it; ``--quick``: the default only), the distance from every output
 vertex to the truth in % of the truth's bounding-box diagonal (RMS and max) for the paper's
 one-shot surface (``refine=0``) and for ``refine=5`` (rounds stop early by
-``refine.taken``), the rounds taken, the largest move of each round tried (in mean edge
-lengths), the first round's largest move in % of the network's bounding-box diagonal
-(``first move %``: unlike the moves in edge lengths, the same at every spacing) and the
+``refine.taken``), the rounds taken, the largest vertex move of the paper's solve from
+``V*`` and of each round tried (``moves %``: in % of the network's size,
+``refine.network_size``; the first round's is what ``refine.FIRST_STEP`` bounds) and the
 seconds of each (warm: the one-shot surface compiled beforehand). Networks: Table 1's sphere and torus, the ellipsoid of
 Figure 6 (truth: a fine mesh of it), the same ellipsoid cut by three tilted planes through its
 centre (``examples.tilted_ellipsoid``: sections that are not lines of curvature), and the real
@@ -35,7 +35,7 @@ from curvejax import examples
 from curvejax.errors import CurvejaxError
 from curvejax.operators import laplacian_and_areas
 from curvejax.model import Problem, build_model, discretize, evaluate
-from curvejax.refine import largest_move, mean_edge_length, normal_update, rounds_taken
+from curvejax.refine import largest_move, network_size, normal_update, rounds_taken
 from _experiment import ANALYTIC, arguments, print_rows, with_truth, write_csv
 
 ROUNDS = 5
@@ -53,16 +53,13 @@ def table(name, net, distance, factor) -> dict:
         s = curvejax.surface(net, spacing=h, refine=refine)
         seconds = time.perf_counter() - t
         d = distance(s.vertices)
-        if not refine:  # the first round's moves are in the paper's surface's edge lengths
-            edge = mean_edge_length(s.vertices, s.faces)
         key = "refined" if refine else "oneshot"
         row.update({f"{key}_rms": float(np.sqrt(np.mean(d**2))), f"{key}_max": float(d.max()),
                     f"{key}_seconds": seconds})
         if refine:
-            diagonal = float(np.linalg.norm(np.ptp(net.points, axis=0)))
-            row.update(n_vertices=len(s.vertices), rounds=rounds_taken(s.refinement),
-                       moves=" ".join(f"{m:.3g}" for m in s.refinement),
-                       first_move_diagonal=100 * s.refinement[1] * edge / diagonal)
+            (moves,) = s.refinement  # every network here is one component
+            row.update(n_vertices=len(s.vertices), rounds=rounds_taken(moves),
+                       moves=" ".join(f"{100 * m:.3g}" for m in moves))
     return row
 
 
@@ -70,7 +67,7 @@ def rounds(name, net, distance) -> list[dict]:
     """Five rounds from the one-shot surface, full updates and normal parts apart."""
     disc = discretize(net)
     problem = Problem.of(disc)
-    F, n = problem.F, problem.n
+    F, n, size = problem.F, problem.n, network_size(problem.X_c)
     rows = []
     for update in ("full", "normal"):
         model, _ = build_model(problem)
@@ -84,7 +81,7 @@ def rounds(name, net, distance) -> list[dict]:
             off = L.tocoo()
             d = distance(X)
             rows.append(dict(network=name, update=update, round=k, rms=float(np.sqrt(np.mean(d**2))),
-                             max=float(d.max()), move=largest_move(V, X, F),
+                             max=float(d.max()), move=100 * largest_move(V, X, size),
                              negative_weights=float(np.mean(off.data[off.row != off.col] < 0)),
                              worst_triangle=worst_triangle(X, F)))
             V = X
@@ -100,13 +97,13 @@ def worst_triangle(V, F) -> float:
 
 def markdown(rows) -> str:
     head = ("| network | spacing | vertices | one-shot RMS % | max % | refined RMS % | max % | rounds "
-            "| moves | first move % | seconds (one-shot / refined) |\n"
-            "|---|---|---|---|---|---|---|---|---|---|---|\n")
+            "| moves % | seconds (one-shot / refined) |\n"
+            "|---|---|---|---|---|---|---|---|---|---|\n")
     return head + "".join(
         f"| {r['network']} | {r['spacing']:.4g} | {r['error']} |\n" if "error" in r else
         f"| {r['network']} | {r['spacing']:.4g} | {r['n_vertices']} | {r['oneshot_rms']:.4f} | "
         f"{r['oneshot_max']:.3f} | {r['refined_rms']:.4f} | {r['refined_max']:.3f} | {r['rounds']} | "
-        f"{r['moves']} | {r['first_move_diagonal']:.3f} | {r['oneshot_seconds']:.2f} / "
+        f"{r['moves']} | {r['oneshot_seconds']:.2f} / "
         f"{r['refined_seconds']:.2f} |\n" for r in rows)
 
 

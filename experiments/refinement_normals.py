@@ -36,8 +36,8 @@ normal part of each update kept), host-side with SciPy's LU:
   normals meet the curves' is then a fixed point.
 
 Writes DIR/refinement_normals.csv: network, variant, round (0: the paper's surface), RMS and
-max distance to the truth in % of its diagonal, the largest move of the round in mean edge
-lengths (round 0: the paper's step from ``V*``); and DIR/refinement_normals_angles.csv: on the
+max distance to the truth in % of its diagonal, the largest move of the round in % of the
+network's size (``refine.network_size``; round 0: the paper's step from ``V*``); and DIR/refinement_normals_angles.csv: on the
 paper's surface, the RMS angle between the truth's normals and ``N*`` (biharmonic, gauss) or
 the surface's own vertex normals, by distance from the curves in edges (:func:`angle_rows`). ``--quick``: sphere, torus and spot only.
 """
@@ -53,7 +53,7 @@ from curvejax.operators import LaplacianPattern, laplacian_and_areas
 from curvejax.model import Problem, build_model, discretize, evaluate
 from curvejax.propagate import biharmonic_matrix
 from curvejax.solvers import fixed_blocks
-from curvejax.refine import largest_move, normal_update
+from curvejax.refine import largest_move, network_size, normal_update
 from _experiment import ANALYTIC, arguments, print_rows, with_truth, write_csv
 
 VARIANTS = ("biharmonic", "exact", "gauss", "gauss-far", "gauss-clip", "gauss-ext", "codazzi",
@@ -194,6 +194,7 @@ def angle_rows(name, V, problem, N_c, pattern, exact):
 def rows_for(name, net, distance):
     problem = Problem.of(discretize(net))
     F, n, c = problem.F, problem.n, len(problem.X_c)
+    size = network_size(problem.X_c)
     model, _ = build_model(problem)
     V0, _, V_star, _, _ = evaluate(model, net.normals, {}, problem)
     N_c = unit(np.asarray(problem.S @ net.normals))
@@ -202,11 +203,11 @@ def rows_for(name, net, distance):
     rows, exact = [], truth_normals(name)
     angles = angle_rows(name, V0, problem, N_c, pattern, exact)
     for variant in VARIANTS:
-        V, move = V0, largest_move(V_star, V0, F)
+        V, move = V0, 100 * largest_move(V_star, V0, size)
         for k in range(ROUNDS + 1):
             if k:
                 X = one_round(variant, V, problem, N_c, pattern, rim, near, exact)
-                V, move = X, largest_move(V, X, F)
+                V, move = X, 100 * largest_move(V, X, size)
             d = distance(V)
             rows.append(dict(network=name, variant=variant, round=k, rms=float(np.sqrt(np.mean(d**2))),
                              max=float(d.max()), move=move))

@@ -153,22 +153,26 @@ def test_surface_moves_and_scales_with_the_input(lilium, lilium_surfaces, soft_w
     size = k * lilium.bounding_box_diagonal()
     np.testing.assert_allclose(b.vertices, k * a.vertices @ R.T + t, rtol=0,
                                atol=1e-9 * size)
-    np.testing.assert_allclose(b.normals, a.normals @ R.T, rtol=0, atol=1e-9)
+    # N* comes from the last round's metric: a vertex off by e turns its faces' normals by about
+    # e / spacing (with soft constraints and rounds measured 1.2e-9 here, positions 2.3e-10 of
+    # the size, for k = 1/16 and a shift of 4.3: rounding of the shifted coordinates)
+    np.testing.assert_allclose(b.normals, a.normals @ R.T, rtol=0,
+                               atol=1e-9 * lilium.bounding_box_diagonal() / h)
 
 
 # -- curve order and direction ---------------------------------------------------------------
 
 
-def assert_same_mesh(a, b, size, tol=1e-9):
+def assert_same_mesh(a, b, size, tol=1e-9, normal_tol=None):
     """The meshes ``a = (V, F, N*)`` and ``b`` are the same up to vertex numbering: every vertex
-    of ``a`` has one of ``b`` within ``tol * size``, one to one, with the same normal N*, and
-    the faces correspond, orientation included."""
+    of ``a`` has one of ``b`` within ``tol * size``, one to one, with the same normal N* (within
+    ``normal_tol``, default ``tol``), and the faces correspond, orientation included."""
     (Va, Fa, Na), (Vb, Fb, Nb) = a, b
     assert Va.shape == Vb.shape and Fa.shape == Fb.shape
     d, match = cKDTree(Vb).query(Va)
     assert d.max() <= tol * size, d.max()
     assert len(np.unique(match)) == len(match)
-    np.testing.assert_allclose(Nb[match], Na, rtol=0, atol=tol)
+    np.testing.assert_allclose(Nb[match], Na, rtol=0, atol=tol if normal_tol is None else normal_tol)
 
     def oriented(F):  # each face rotated to start at its smallest vertex
         turn = (np.arange(3) + np.argmin(F, axis=1)[:, None]) % 3
@@ -231,7 +235,35 @@ def test_components_are_surfaced_as_each_alone(lilium, lilium_surfaces):
     offsets = np.cumsum([0] + [len(s.vertices) for s in alone])
     F = np.concatenate([s.faces + o for s, o in zip(alone, offsets)])
     N = np.concatenate([s.normals for s in alone])
-    assert_same_mesh((V, F, N), mesh(both), size=4.0)
+    # after rounds N* is the last round's, from the metric of a surface that the two solves
+    # round differently: a vertex off by e turns the normals by about e / h (measured 3e-9)
+    assert_same_mesh((V, F, N), mesh(both), size=4.0, normal_tol=1e-9 * 4.0 / h)
+
+
+def test_components_take_their_own_refinement_rounds(lilium, lilium_surfaces):
+    """The sphere takes no round and the petal some: side by side, each takes its own, by its
+    own steps and size, in ``surface`` and in the differentiable map alike."""
+    from curvejax.refine import rounds_taken
+
+    _, h = lilium_surfaces
+    sphere = examples.sphere(radius=0.5, spacing=h)
+    petal = CurveNetwork(lilium.points + [2.0, 0, 0], lilium.normals, lilium.curves)
+    net = union(sphere, petal)
+    both = curvejax.surface(net, spacing=h)
+    alone = [curvejax.surface(n, spacing=h) for n in (sphere, petal)]
+    counts = [rounds_taken(m) for m in both.refinement]
+    assert counts == [rounds_taken(s.refinement[0]) for s in alone]
+    assert counts[0] == 0 and counts[1] >= 1
+    V = np.concatenate([s.vertices for s in alone])
+    offsets = np.cumsum([0] + [len(s.vertices) for s in alone])
+    F = np.concatenate([s.faces + o for s, o in zip(alone, offsets)])
+    N = np.concatenate([s.normals for s in alone])
+    # after rounds N* is the last round's, from the metric of a surface that the two solves
+    # round differently: a vertex off by e turns the normals by about e / h (measured 3e-9)
+    assert_same_mesh((V, F, N), mesh(both), size=4.0, normal_tol=1e-9 * 4.0 / h)
+    fn, n0 = curvejax.normals_to_vertices(net, spacing=h)
+    assert fn.model.rounds.rounds == counts[1]
+    np.testing.assert_allclose(np.asarray(fn(n0)), both.vertices, rtol=0, atol=1e-11)
 
 
 # -- determinism -----------------------------------------------------------------------------

@@ -9,7 +9,8 @@ from curvejax import examples, metrics
 from curvejax.errors import OptionError
 from curvejax.geometry import vertex_normals
 from curvejax.options import ROUNDS
-from curvejax.refine import MIN_FRACTION, STEP_RATIO, largest_move, normal_update, rounds_taken, taken
+from curvejax.refine import (FIRST_STEP, MIN_FRACTION, STEP_RATIO, largest_move, network_size,
+                             normal_update, rounds_taken, taken)
 
 
 def grid(k=6):
@@ -41,42 +42,54 @@ def test_normal_update_keeps_only_the_part_along_the_normals():
     np.testing.assert_allclose(normal_update(V, X, F), V + across[:, None] * [0, 0, 1.0], atol=1e-15)
 
 
-def test_largest_move_is_in_mean_edge_lengths():
-    V, F = grid()  # edges 0.2 and diagonals 0.2 sqrt(2)
-    mean_edge = (2 * 0.2 + 0.2 * np.sqrt(2)) / 3
+def test_largest_move_is_in_units_of_the_network_size_which_a_rigid_motion_keeps():
+    # the six vertices of an octahedron of radius 2 about (1, 2, 3): RMS distance 2 from the centroid
+    X_c = np.r_[2 * np.eye(3), -2 * np.eye(3)] + [1, 2, 3]
+    assert network_size(X_c) == pytest.approx(2, rel=1e-15)
+    R = np.linalg.qr(np.random.default_rng(0).standard_normal((3, 3)))[0]
+    assert network_size(X_c @ R.T + [5, -1, 0]) == pytest.approx(2, rel=1e-14)
+    V, _ = grid()
     X = V.copy()
     X[7] += [0, 0, 0.3]
-    assert largest_move(V, X, F) == pytest.approx(0.3 / mean_edge, rel=1e-14)
+    X[3] += [0.1, 0, 0]
+    assert largest_move(V, X, network_size(X_c)) == pytest.approx(0.15, rel=1e-14)
 
 
 def test_a_round_is_taken_while_the_steps_shrink_steadily():
-    # moves: the paper's step from V*, then each round's
-    assert taken([2.4, 0.8]) and not taken([1.5, 0.09])  # spot's first round; the sphere's
-    assert not taken([2.4, 0.8, 0.9])  # a step that grows
-    assert taken([8.0, 2.8, 1.2]) and not taken([8.0, 2.8, 0.35])  # under 5% of the paper's step
-    assert not taken([10.0, 2.0, 0.39])  # under a fifth of the step before
-    assert STEP_RATIO * 1.0 == pytest.approx(0.2) and MIN_FRACTION == pytest.approx(0.05)
-    assert rounds_taken([]) == 0 and rounds_taken([1.5, 0.09]) == 0
-    assert rounds_taken([7.9, 2.84, 1.17, 0.35]) == 2 and rounds_taken([2.4, 0.8, 0.5]) == 2
+    # moves, in units of the network's size: the paper's step from V*, then each round's
+    assert FIRST_STEP == pytest.approx(0.006)
+    assert STEP_RATIO == pytest.approx(0.2) and MIN_FRACTION == pytest.approx(0.05)
+    # the first round: at least FIRST_STEP, whatever its ratio to the paper's step
+    assert taken([0.06, 0.009]) and not taken([0.01, 0.004])  # the bored bunny's; the torus's
+    assert not taken([0.006, 0.0061])  # a step larger than the paper's
+    assert taken([0.2, 0.0077])  # under 5% of the paper's step: that bounds later rounds only
+    # later rounds: at least a fifth of the step before and no larger
+    assert taken([0.03, 0.01, 0.003]) and not taken([0.03, 0.01, 0.0019])
+    assert not taken([0.03, 0.01, 0.011])  # a step that grows
+    assert not taken([0.1, 0.05, 0.0049])  # under 5% of the paper's step
+    assert rounds_taken([]) == 0 and rounds_taken([0.01, 0.004]) == 0
+    assert rounds_taken([0.05, 0.03, 0.01, 0.003]) == 3 and rounds_taken([0.03, 0.01, 0.011]) == 1
 
 
 def test_sphere_takes_no_round_and_keeps_the_paper_surface():
     """Where V* is close to the shape (an analytic network), the first round moves the surface by
-    a small fraction of what the paper's solve moved V* by: it is not taken, and the surface is
-    the paper's, to the bit."""
+    less than ``FIRST_STEP`` of the network's size: it is not taken, and the surface is the
+    paper's, to the bit."""
     net = examples.sphere(spacing=0.1)
     one = curvejax.surface(net, spacing=0.1, refine=0)
     refined = curvejax.surface(net, spacing=0.1)  # the default: up to ROUNDS rounds
     assert one.refinement == () and one.options["refine"] == 0
     assert refined.options["refine"] == ROUNDS
-    assert len(refined.refinement) == 2 and rounds_taken(refined.refinement) == 0
-    paper, first = refined.refinement
-    assert paper == pytest.approx(largest_move(one.initial_vertices, one.vertices, one.faces))
-    assert first < STEP_RATIO * paper
+    (moves,) = refined.refinement  # one component
+    assert len(moves) == 2 and rounds_taken(moves) == 0
+    paper, first = moves
+    size = network_size(one.vertices[one.constrained])
+    assert paper == pytest.approx(largest_move(one.initial_vertices, one.vertices, size))
+    assert first < FIRST_STEP
     np.testing.assert_array_equal(refined.vertices, one.vertices)
     d = np.abs(metrics.sphere_distance(refined.vertices))
     assert d.max() < 0.01  # the paper's accuracy on this coarse sphere, unchanged
-    assert refined.stats()["refinement_moves"] == [round(m, 6) for m in refined.refinement]
+    assert refined.stats()["refinement_moves"] == [[round(m, 6) for m in moves]]
 
 
 def test_lilium_refined_is_closer_to_its_reference(shared):
@@ -86,7 +99,7 @@ def test_lilium_refined_is_closer_to_its_reference(shared):
     net, truth = examples.real_shape("lilium", shared / "data")
     one = curvejax.surface(net, refine=0)
     refined = curvejax.surface(net)
-    assert rounds_taken(refined.refinement) >= 1
+    assert rounds_taken(refined.refinement[0]) >= 1
     d0 = metrics.percent_distance(one.vertices, truth.vertices, truth.faces)
     d1 = metrics.percent_distance(refined.vertices, truth.vertices, truth.faces)
     assert d0.mean() > 0.7 and d0.max() > 6
@@ -129,14 +142,14 @@ def test_refined_map_matches_the_surface_and_central_differences(lilium):
     h = 0.05
     s = curvejax.surface(lilium, spacing=h, refine=5)
     fn, n0 = curvejax.normals_to_vertices(lilium, spacing=h, refine=5)
-    assert fn.model.rounds is not None and fn.model.rounds.rounds == rounds_taken(s.refinement) >= 1
+    assert fn.model.rounds is not None and fn.model.rounds.rounds == rounds_taken(s.refinement[0]) >= 1
     np.testing.assert_allclose(np.asarray(fn(n0)), s.vertices, rtol=0, atol=1e-11)
     rng = np.random.default_rng(0)
     w = jnp.asarray(rng.standard_normal(s.vertices.shape))
     d = jnp.asarray(rng.standard_normal(n0.shape))
     loss = lambda n: jnp.sum(w * fn(n))  # noqa: E731
     g = jax.jit(jax.grad(loss))(n0)
-    eps = 1e-5
+    eps = 3e-6  # the differences' truncation error: 5e-8 here, 3e-7 at 1e-5 (three rounds)
     fd = (loss(n0 + eps * d) - loss(n0 - eps * d)) / (2 * eps)
     assert abs(float(jnp.sum(g * d)) - float(fd)) <= 1e-6 * abs(float(fd))
     one_shot, _ = curvejax.normals_to_vertices(lilium, spacing=h, refine=0)
@@ -159,9 +172,28 @@ def test_tilted_ellipsoid_rounds_beat_the_paper_surface_twice():
     h = 2 * net.median_spacing()
     paper = curvejax.surface(net, spacing=h, refine=0)
     default = curvejax.surface(net, spacing=h)
-    assert rounds_taken(default.refinement) >= 1
+    assert rounds_taken(default.refinement[0]) >= 1
 
     def rms(s):
         return np.sqrt(np.mean(metrics.percent_distance(s.vertices, truth.vertices, truth.faces) ** 2))
 
     assert rms(default) < rms(paper) / 2
+
+
+def test_cow_front_takes_the_round_that_a_ratio_to_the_paper_step_refused():
+    """On the cow's front (an open real shape) the paper's step from ``V*`` is large, so its
+    first round's step is under ``STEP_RATIO`` of it; measured against the network's size it is
+    over ``FIRST_STEP``, the round is taken, and the surface comes closer to the cow's mesh."""
+    pytest.importorskip("pymeshlab")
+    net, truth = examples.real_shape("cow-front")
+    paper = curvejax.surface(net, refine=0)
+    default = curvejax.surface(net)
+    (moves,) = default.refinement
+    paper_step, first = moves[:2]
+    assert first < STEP_RATIO * paper_step and first >= FIRST_STEP
+    assert rounds_taken(moves) >= 1
+
+    def rms(s):
+        return np.sqrt(np.mean(metrics.percent_distance(s.vertices, truth.vertices, truth.faces) ** 2))
+
+    assert rms(default) < rms(paper) - 0.005  # 0.342% -> 0.336% of the diagonal
