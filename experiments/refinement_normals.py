@@ -37,9 +37,10 @@ normal part of each update kept), host-side with SciPy's LU:
 
 Writes DIR/refinement_normals.csv: network, variant, round (0: the paper's surface), RMS and
 max distance to the truth in % of its diagonal, the largest move of the round in % of the
-network's size (``refine.network_size``; round 0: the paper's step from ``V*``); and DIR/refinement_normals_angles.csv: on the
-paper's surface, the RMS angle between the truth's normals and ``N*`` (biharmonic, gauss) or
-the surface's own vertex normals, by distance from the curves in edges (:func:`angle_rows`). ``--quick``: sphere, torus and spot only.
+network's size (``refine.network_size``; round 0: the paper's step from ``V*``); and
+DIR/refinement_normals_angles.csv: on the paper's surface, the RMS angle between the truth's
+normals and ``N*`` (biharmonic, gauss) or the surface's own vertex normals, by distance from
+the curves in edges (:func:`angle_rows`). ``--quick``: sphere, torus and spot only.
 """
 
 from __future__ import annotations

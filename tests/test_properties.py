@@ -221,16 +221,18 @@ def union(*nets: CurveNetwork) -> CurveNetwork:
                         np.concatenate([n.normals for n in nets]), curves)
 
 
-def test_components_are_surfaced_as_each_alone(lilium, lilium_surfaces):
-    """A sphere and a lily petal (of another size) side by side: the one mesh is the two
-    surfaces of each alone. Soft constraints and the uniform energy take their scales (the
-    area of V*, the mean vertex area) per component for this."""
-    _, h = lilium_surfaces  # the petal alone has the shapes of lilium_surfaces: jit compiles less
-    options = dict(soft_weight=1.0, energy="uniform")
+def sphere_beside_petal(lilium, h, **options):
+    """A sphere and the lily petal (of another size) side by side: the network, its surface and
+    each one's surface alone, with ``options``."""
     sphere = examples.sphere(radius=0.5, spacing=h)
     petal = CurveNetwork(lilium.points + [2.0, 0, 0], lilium.normals, lilium.curves)
-    both = curvejax.surface(union(sphere, petal), spacing=h, **options)
-    alone = [curvejax.surface(net, spacing=h, **options) for net in (sphere, petal)]
+    net = union(sphere, petal)
+    alone = [curvejax.surface(n, spacing=h, **options) for n in (sphere, petal)]
+    return net, curvejax.surface(net, spacing=h, **options), alone
+
+
+def assert_surfaced_as_each_alone(both, alone, h):
+    """The one mesh ``both`` is the meshes ``alone`` side by side (size 4: the pair's extent)."""
     V = np.concatenate([s.vertices for s in alone])
     offsets = np.cumsum([0] + [len(s.vertices) for s in alone])
     F = np.concatenate([s.faces + o for s, o in zip(alone, offsets)])
@@ -238,6 +240,15 @@ def test_components_are_surfaced_as_each_alone(lilium, lilium_surfaces):
     # after rounds N* is the last round's, from the metric of a surface that the two solves
     # round differently: a vertex off by e turns the normals by about e / h (measured 3e-9)
     assert_same_mesh((V, F, N), mesh(both), size=4.0, normal_tol=1e-9 * 4.0 / h)
+
+
+def test_components_are_surfaced_as_each_alone(lilium, lilium_surfaces):
+    """A sphere and a lily petal (of another size) side by side: the one mesh is the two
+    surfaces of each alone. Soft constraints and the uniform energy take their scales (the
+    area of V*, the mean vertex area) per component for this."""
+    _, h = lilium_surfaces  # the petal alone has the shapes of lilium_surfaces: jit compiles less
+    _, both, alone = sphere_beside_petal(lilium, h, soft_weight=1.0, energy="uniform")
+    assert_surfaced_as_each_alone(both, alone, h)
 
 
 def test_components_take_their_own_refinement_rounds(lilium, lilium_surfaces):
@@ -246,21 +257,11 @@ def test_components_take_their_own_refinement_rounds(lilium, lilium_surfaces):
     from curvejax.refine import rounds_taken
 
     _, h = lilium_surfaces
-    sphere = examples.sphere(radius=0.5, spacing=h)
-    petal = CurveNetwork(lilium.points + [2.0, 0, 0], lilium.normals, lilium.curves)
-    net = union(sphere, petal)
-    both = curvejax.surface(net, spacing=h)
-    alone = [curvejax.surface(n, spacing=h) for n in (sphere, petal)]
+    net, both, alone = sphere_beside_petal(lilium, h)
     counts = [rounds_taken(m) for m in both.refinement]
     assert counts == [rounds_taken(s.refinement[0]) for s in alone]
     assert counts[0] == 0 and counts[1] >= 1
-    V = np.concatenate([s.vertices for s in alone])
-    offsets = np.cumsum([0] + [len(s.vertices) for s in alone])
-    F = np.concatenate([s.faces + o for s, o in zip(alone, offsets)])
-    N = np.concatenate([s.normals for s in alone])
-    # after rounds N* is the last round's, from the metric of a surface that the two solves
-    # round differently: a vertex off by e turns the normals by about e / h (measured 3e-9)
-    assert_same_mesh((V, F, N), mesh(both), size=4.0, normal_tol=1e-9 * 4.0 / h)
+    assert_surfaced_as_each_alone(both, alone, h)
     fn, n0 = curvejax.normals_to_vertices(net, spacing=h)
     assert fn.model.rounds.rounds == counts[1]
     np.testing.assert_allclose(np.asarray(fn(n0)), both.vertices, rtol=0, atol=1e-11)
