@@ -21,7 +21,7 @@ import warnings
 from pathlib import Path
 
 from .errors import CurvejaxError, FormatError, OptionError
-from .options import ROUNDS, Options
+from .options import HOST_BASELINES, PEERS, ROUNDS, Options
 
 EXAMPLES = ("sphere", "torus")
 
@@ -83,7 +83,10 @@ def _choice_help(what: str, choices: dict, default: str) -> str:
             + f" (default: {default})")
 
 
-def _load(args):
+def _load(args, options: dict | None = None):
+    """The network of ``args``, its normals inferred if asked (``--normals``); ``options``: the
+    surface options (``_surface_options``) that ``--normals infer`` optimises through, so that the
+    normals are optimised for the map that makes the output (None: the defaults)."""
     from . import examples
     from .io import read_network
 
@@ -107,7 +110,13 @@ def _load(args):
         return net
     from .normal_inference import INFER_STEPS, infer_normals
 
-    result = infer_normals(net, steps=0 if normals == "initial" else INFER_STEPS, spacing=args.spacing)
+    method = (options or {}).get("method")
+    if normals == "infer" and method in HOST_BASELINES + PEERS:
+        raise OptionError(f"--normals infer optimises the normals through the surface's "
+                          f"differentiable map, which method {method!r} does not have; use "
+                          "--normals initial (the curves' own frames)")
+    result = infer_normals(net, steps=0 if normals == "initial" else INFER_STEPS, spacing=args.spacing,
+                           **(options or {}))
     print(result.describe())
     return result.network
 
@@ -171,16 +180,22 @@ def _tessellate(args):
           f"{len(t.V0) - t.n_constrained} free, {len(t.F)} faces")
 
 
+def _surface_options(args) -> dict:
+    """The options of ``curvejax surface`` that :func:`curvejax.surface` takes, by name."""
+    return dict(method=args.method, solver=args.solver, soft_weight=args.soft_weight,
+                laplacian=args.laplacian, curvature=args.curvature, energy=args.energy,
+                refine=args.refine)
+
+
 def _surface(args):
     from .io import MESH_FORMATS, write_mesh, write_text
     from .pipeline import surface
 
     _check_input(args)
     _check_outputs((args.output, MESH_FORMATS), (args.stats, (".json",)), (args.render, (".png",)))
-    net = _load(args)
-    s = surface(net, spacing=args.spacing, method=args.method, solver=args.solver,
-                soft_weight=args.soft_weight, laplacian=args.laplacian, curvature=args.curvature,
-                energy=args.energy, refine=args.refine)
+    options = _surface_options(args)
+    net = _load(args, options)
+    s = surface(net, spacing=args.spacing, **options)
     outputs = [(args.output, lambda path: write_mesh(path, s.vertices, s.faces))]
     if args.stats:
         stats = {"input": args.input or f"example:{args.example}", "output": args.output, **s.stats()}

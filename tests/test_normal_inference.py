@@ -111,6 +111,37 @@ def test_cli_surfaces_polylines_without_normals(tmp_path, capsys):
     assert len(capsys.readouterr().out.splitlines()) == 1
 
 
+def test_cli_infers_normals_through_the_map_of_the_surface_options(tmp_path, capsys):
+    """``--normals infer`` optimises the normals for the surface it writes: with
+    ``--laplacian planar`` the CLI's mesh is ``infer_normals(..., laplacian="planar")`` then
+    ``surface(..., laplacian="planar")``, and the optimisation differs from the default map's;
+    a method without a differentiable map is refused, naming what to use."""
+    import igl
+
+    import curvejax
+    from curvejax.cli import main
+    from curvejax.polylines import read_polylines, write_polylines
+
+    net = examples.sphere(spacing=0.1)
+    write_polylines(tmp_path / "curves.obj", net, normals=False)
+    out = tmp_path / "out.obj"
+    argv = ["surface", str(tmp_path / "curves.obj"), "--spacing", "0.15", "--normals", "infer", "-o", str(out)]
+    assert main(argv) == 0
+    default_line = capsys.readouterr().out.splitlines()[0]
+    assert main(argv + ["--laplacian", "planar"]) == 0
+    planar_line = capsys.readouterr().out.splitlines()[0]
+    assert planar_line != default_line  # another objective: another map
+    V, _ = igl.read_triangle_mesh(str(out))
+    polylines = read_polylines(tmp_path / "curves.obj")
+    r = infer_normals(polylines, spacing=0.15, laplacian="planar")
+    assert r.describe().rsplit(", ", 1)[0] == planar_line.rsplit(", ", 1)[0]  # all but the seconds
+    s = curvejax.surface(r.network, spacing=0.15, laplacian="planar")
+    np.testing.assert_allclose(V, s.vertices, rtol=0, atol=1e-8)  # the file's digits
+    assert main(argv + ["--method", "method4"]) == 2
+    err = capsys.readouterr()
+    assert "--normals initial" in err.err and not err.out
+
+
 def test_normals_option_has_help_naming_its_choices_and_exports_are_lazy():
     import curvejax
     from curvejax import cli
