@@ -291,7 +291,7 @@ def build_model(problem: Problem, options: Options = Options(), many_solves: boo
     A_star = jnp.asarray(M2)
 
     # Each connected component is surfaced as it would be alone: scales are per component.
-    components = pattern.components()
+    components = pattern.components
     if soft_weight is None:
         k, w = c, None
     else:
@@ -422,7 +422,7 @@ def refine_on_host(problem: Problem, normals_in, options: Options, rounds: int, 
     matrix, so each is surfaced as it would be alone); their seconds are added to
     ``first.timings["refine"]``."""
     V, N_star, h = (np.array(a) for a in (first.vertices, first.normals, first.mean_curvature))
-    timings, labels, c = first.timings, problem.pattern.components(), len(problem.X_c)
+    timings, labels, c = first.timings, problem.pattern.components, len(problem.X_c)
     parts = [np.flatnonzero(labels == k) for k in range(labels.max() + 1)] if rounds else []
     sizes = [network_size(problem.X_c[p[p < c]]) for p in parts]  # the curve vertices come first
     moves = [[largest_move(first.initial_vertices[p], V[p], size)] for p, size in zip(parts, sizes)]

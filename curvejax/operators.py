@@ -15,7 +15,7 @@ planar position in each of its patches).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import partial
+from functools import cached_property, partial
 
 import jax
 import jax.numpy as jnp
@@ -67,8 +67,10 @@ class LaplacianPattern:
         rim[self.rows[(self.faces == 1) & (self.rows != self.cols)]] = True
         return rim
 
+    @cached_property
     def components(self) -> np.ndarray:
-        """``(n,)`` the connected component of each vertex."""
+        """``(n,)`` the connected component of each vertex (found once per pattern: every model
+        built on it and the refinement rounds ask)."""
         return connected_components(self.csr(np.ones(len(self.rows))), directed=False)[1]
 
     def csr(self, values: np.ndarray) -> sp.csr_matrix:

@@ -158,7 +158,7 @@ class Rounds:
 
     @classmethod
     def of(cls, F, pattern, X_c, counts, curvature: str) -> "Rounds":
-        """``counts (K,)``: the rounds of each connected component (``pattern.components()``'s
+        """``counts (K,)``: the rounds of each connected component (``pattern.components``'
         labels), at least one of them one or more."""
         counts = np.asarray(counts, np.int64)
         if counts.max(initial=0) < 1:
@@ -166,7 +166,7 @@ class Rounds:
         return cls(jnp.asarray(F), jnp.asarray(pattern.slot),
                    jnp.asarray(np.stack([pattern.rows, pattern.cols], 1)),
                    jnp.asarray(pattern.open_boundary()), jnp.asarray(X_c),
-                   jnp.asarray(counts[pattern.components()]),
+                   jnp.asarray(counts[pattern.components]),
                    MetricSolves(pattern, len(X_c)), int(counts.max()), curvature)
 
 

@@ -72,7 +72,7 @@ def test_pattern_finds_the_open_boundary_and_the_components():
     rim = np.zeros(n, dtype=bool)
     rim[bottom] = rim[top] = True
     np.testing.assert_array_equal(pattern.open_boundary(), np.concatenate([rim, rim]))
-    labels = pattern.components()
+    labels = pattern.components
     assert len(set(labels[:n])) == len(set(labels[n:])) == 1 and labels[0] != labels[n]
 
 
