@@ -21,7 +21,7 @@ import warnings
 from pathlib import Path
 
 from .errors import CurvejaxError, FormatError, OptionError
-from .options import HOST_BASELINES, PEERS, ROUNDS, Options
+from .options import ROUNDS, Options
 
 EXAMPLES = ("sphere", "torus")
 
@@ -110,11 +110,10 @@ def _load(args, options: dict | None = None):
         return net
     from .normal_inference import INFER_STEPS, infer_normals
 
-    method = (options or {}).get("method")
-    if normals == "infer" and method in HOST_BASELINES + PEERS:
+    if normals == "infer" and options and not Options(**options).has_map:
         raise OptionError(f"--normals infer optimises the normals through the surface's "
-                          f"differentiable map, which method {method!r} does not have; use "
-                          "--normals initial (the curves' own frames)")
+                          f"differentiable map, which method {options['method']!r} does not have; "
+                          "use --normals initial (the curves' own frames)")
     result = infer_normals(net, steps=0 if normals == "initial" else INFER_STEPS, spacing=args.spacing,
                            **(options or {}))
     print(result.describe())

@@ -98,6 +98,12 @@ class Options:
             if rounds and not self._rounds_apply():
                 raise OptionError("refinement applies to method 'ours' with laplacian 'initial' only")
 
+    @property
+    def has_map(self) -> bool:
+        """Whether the method has a differentiable JAX map (``normals_to_vertices``): not those
+        solved outside JAX (SciPy, pymeshlab)."""
+        return self.method not in HOST_BASELINES + PEERS
+
     def _rounds_apply(self) -> bool:
         return self.method == "ours" and self.laplacian == "initial"
 
@@ -109,7 +115,7 @@ class Options:
         ``differentiable``: for ``normals_to_vertices``, which also refuses the methods solved
         outside JAX and rounds with soft constraints or the uniform energy.
         """
-        if differentiable and self.method in HOST_BASELINES + PEERS:
+        if differentiable and not self.has_map:
             raise OptionError(f"method {self.method!r} is solved outside JAX (SciPy or pymeshlab) and "
                               "has no differentiable map; use surface() for it")
         plain = self.soft_weight is None and self.energy == "area"
