@@ -110,10 +110,10 @@ def _load(args, options: dict | None = None):
         return net
     from .normal_inference import INFER_STEPS, infer_normals
 
-    if normals == "infer" and options and not Options(**options).has_map:
+    if normals == "infer" and options and (reason := Options(**options).without_map()):
         raise OptionError(f"--normals infer optimises the normals through the surface's "
-                          f"differentiable map, which method {options['method']!r} does not have; "
-                          "use --normals initial (the curves' own frames)")
+                          f"differentiable map, but {reason}; use --normals initial (the curves' "
+                          "own frames), or options that have the map")
     result = infer_normals(net, steps=0 if normals == "initial" else INFER_STEPS, spacing=args.spacing,
                            **(options or {}))
     print(result.describe())

@@ -107,24 +107,34 @@ class Options:
     def _rounds_apply(self) -> bool:
         return self.method == "ours" and self.laplacian == "initial"
 
+    def without_map(self) -> str | None:
+        """Why these options have no differentiable map (``normals_to_vertices``), or None:
+        a method solved outside JAX, or refinement rounds asked for (``refine`` > 0) with soft
+        constraints or the uniform energy. The callers add what to do instead."""
+        if not self.has_map:
+            return (f"method {self.method!r} is solved outside JAX (SciPy or pymeshlab) and has "
+                    "no differentiable map")
+        if self.refine and not self._plain():
+            return ("the differentiable refinement takes hard constraints and the area energy "
+                    "(the defaults)")
+        return None
+
+    def _plain(self) -> bool:
+        return self.soft_weight is None and self.energy == "area"
+
     def rounds(self, differentiable: bool = False) -> int:
         """The number of refinement rounds allowed: ``refine``, or for ``refine=None``
         :data:`ROUNDS` where they apply (method ``"ours"`` with laplacian ``"initial"``, and
         for the ``differentiable`` map hard constraints and the area energy), else 0.
 
-        ``differentiable``: for ``normals_to_vertices``, which also refuses the methods solved
-        outside JAX and rounds with soft constraints or the uniform energy.
+        ``differentiable``: for ``normals_to_vertices``, which refuses the options that
+        :meth:`without_map` names.
         """
-        if differentiable and not self.has_map:
-            raise OptionError(f"method {self.method!r} is solved outside JAX (SciPy or pymeshlab) and "
-                              "has no differentiable map; use surface() for it")
-        plain = self.soft_weight is None and self.energy == "area"
+        if differentiable and (reason := self.without_map()):
+            raise OptionError(f"{reason}; use surface() for these options")
         if self.refine is not None:
-            if differentiable and self.refine and not plain:
-                raise OptionError("the differentiable refinement takes hard constraints and the area "
-                                  "energy (the defaults); use surface() for refine with other options")
             return int(self.refine)
-        if not self._rounds_apply() or (differentiable and not plain):
+        if not self._rounds_apply() or (differentiable and not self._plain()):
             return 0
         return ROUNDS
 

@@ -115,7 +115,8 @@ def test_cli_infers_normals_through_the_map_of_the_surface_options(tmp_path, cap
     """``--normals infer`` optimises the normals for the surface it writes: with
     ``--laplacian planar`` the CLI's mesh is ``infer_normals(..., laplacian="planar")`` then
     ``surface(..., laplacian="planar")``, and the optimisation differs from the default map's;
-    a method without a differentiable map is refused, naming what to use."""
+    options without a differentiable map (a method solved outside JAX, refinement rounds with
+    soft constraints) are refused in one line naming what to use, and nothing is written."""
     import igl
 
     import curvejax
@@ -137,9 +138,13 @@ def test_cli_infers_normals_through_the_map_of_the_surface_options(tmp_path, cap
     assert r.describe().rsplit(", ", 1)[0] == planar_line.rsplit(", ", 1)[0]  # all but the seconds
     s = curvejax.surface(r.network, spacing=0.15, laplacian="planar")
     np.testing.assert_allclose(V, s.vertices, rtol=0, atol=1e-8)  # the file's digits
-    assert main(argv + ["--method", "method4"]) == 2
-    err = capsys.readouterr()
-    assert "--normals initial" in err.err and not err.out
+    out.unlink()
+    for refused in (["--method", "method4"], ["--soft-weight", "10", "--refine", "1"]):
+        assert main(argv + refused) == 2
+        err = capsys.readouterr()
+        assert err.err.startswith("error: --normals infer") and len(err.err.splitlines()) == 1
+        assert "--normals initial" in err.err and "surface()" not in err.err and not err.out
+        assert not out.exists()
 
 
 def test_normals_option_has_help_naming_its_choices_and_exports_are_lazy():
