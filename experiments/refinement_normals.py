@@ -6,8 +6,9 @@ A refinement round (``refine.refine_round``) propagates the curves' normals into
 current surface's biharmonic operator ``Q = L_s M^-1 L_s`` and normalises them; formula (1) and
 energy (2) then follow ``N*``. On the analytic networks rounds make the surface worse
 (``paper_figs/refinement_rounds.csv``). This script runs six rounds from the paper's surface at
-the default spacing with ``N*`` made in several ways, everything else as in ``refine.py`` (the
-normal part of each update kept), host-side with SciPy's LU:
+the default spacing, on the analytic networks, the tilted ellipsoid and the real shapes, with
+``N*`` made in several ways, everything else as in ``refine.py`` (the normal part of each update
+kept), host-side with SciPy's LU:
 
 - ``biharmonic``: ``refine.py``'s propagation, ``Q_ff N_f = -Q_fc N_c``, normalised;
 - ``exact``: the truth's own normals at the free vertices, an oracle no input gives: closed form
@@ -33,11 +34,22 @@ normal part of each update kept), host-side with SciPy's LU:
   made tangent to ``N``;
 - ``mismatch``: the surface's own vertex normals plus the propagation of their mismatch with the
   curves' normals, ``n_V + Q_ff^-1 (-Q_fc (N_c - n_V,c))``, normalised: every surface whose
-  normals meet the curves' is then a fixed point.
+  normals meet the curves' is then a fixed point;
+- ``quadric``: a local quadric's normals plus the propagation of their mismatch with the
+  curves'. At each vertex of a patch, the linear field ``g(y) = a + B (y - x)`` with ``B``
+  symmetric (the gradient of a quadric) is fitted to the normals of the patch's boundary
+  vertices, parallel to each (``|g(x_j) x N_j|^2``, weighted by ``exp(-(d_j / s)^2)``, ``d_j``
+  the distance to the vertex and ``s`` their median, times ``(N_j . n)^2`` for ``n`` the
+  surface's vertex normal, zero where they disagree) under ``a . n = 1``: ``a``, normalised,
+  is the vertex's field (:func:`quadric_normals`; curve vertices take the mean of their
+  patches'). Exact on every quadric (the sphere, the ellipsoids), a model, not a smoothing.
 
 Writes DIR/refinement_normals.csv: network, variant, round (0: the paper's surface), RMS and
 max distance to the truth in % of its diagonal, the largest move of the round in % of the
-network's size (``refine.network_size``; round 0: the paper's step from ``V*``); and
+network's size (``refine.network_size``; round 0: the paper's step from ``V*``), and
+``curve_angle``, a measure that needs no truth: the RMS angle in degrees between the surface's
+vertex normals and the input normals at the curve vertices off the open boundary (the normal
+control that the method is for); and
 DIR/refinement_normals_angles.csv: on the paper's surface, the RMS angle between the truth's
 normals and ``N*`` (biharmonic, gauss) or the surface's own vertex normals, by distance from
 the curves in edges (:func:`angle_rows`). ``--quick``: sphere, torus and spot only.
@@ -58,7 +70,7 @@ from curvejax.refine import largest_move, network_size, normal_update
 from _experiment import ANALYTIC, arguments, print_rows, with_truth, write_csv
 
 VARIANTS = ("biharmonic", "exact", "gauss", "gauss-far", "gauss-clip", "gauss-ext", "codazzi",
-            "mismatch")
+            "mismatch", "quadric")
 ROUNDS, STEPS, RINGS, PERCENTILE = 6, 3, 2, 5
 #: the distances from the curves, in edges, that the angles are binned by
 HOP_BINS = ((0, 0), (1, 1), (2, 2), (3, 5), (6, 10), (11, 10**6))
@@ -115,16 +127,59 @@ def vertex_gradient(V, F, f):
         / np.bincount(corners, weights, n)[:, None]
 
 
-def propagated(variant, V, N_c, L, M, lu, Q_fc, c, near, exact=None, F=None):
-    """``N* (n,3)`` on the surface ``V`` (faces ``F``) by ``variant`` (module docstring);
-    ``exact``: the truth's normals (:func:`truth_normals`) for the ``exact`` variant."""
+def _quadric_directions(D, N_j, w, n):
+    """``a (k,3)``: for each of ``k`` points, the value at the point of the linear field
+    ``a + B y`` (``B`` symmetric) most nearly parallel to the normals ``N_j (k,s,3)`` at the
+    offsets ``D (k,s,3)`` from it, weighted by ``w (k,s)``, under ``a . n = 1``, ``n (k,3)``
+    (``min t' A t`` under ``c' t = 1``: ``t = A^-1 c / (c' A^-1 c)``, the scale dropped)."""
+    k, s = w.shape
+    J = np.zeros((k, s, 3, 9))  # d g(x_j) / d (a, B's six entries)
+    J[..., [0, 1, 2], [0, 1, 2]] = 1.0
+    for row, cols in enumerate(((3, 4, 5), (4, 6, 7), (5, 7, 8))):
+        J[..., row, cols] = D
+    PJ = J - N_j[..., :, None] * np.einsum("ksd,ksdq->ksq", N_j, J)[..., None, :]  # (I - N N') J
+    A = np.einsum("ks,ksdp,ksdq->kpq", w, J, PJ)
+    A += 1e-10 * np.trace(A, axis1=1, axis2=2)[:, None, None] * np.eye(9)
+    rhs = np.concatenate([n, np.zeros((k, 6))], 1)[..., None]
+    return np.linalg.solve(A, rhs)[:, :3, 0]
+
+
+def quadric_normals(V, F, face_patch, N_c, c):
+    """``(n,3)``: the ``quadric`` variant's field before its mismatch is propagated (module
+    docstring): each patch's vertices fitted to the normals ``N_c (c,3)`` of its boundary's
+    curve vertices, a curve vertex the mean of its patches' fits; the surface's own vertex
+    normal where a fit has no sample that agrees with it."""
+    from curvejax.geometry import vertex_normals
+
+    own = vertex_normals(V, F)
+    total, count = np.zeros_like(V), np.zeros(len(V))
+    vertex_patch = np.empty(len(V), dtype=np.int64)
+    vertex_patch[F.ravel()] = np.repeat(face_patch, 3)
+    for q in np.unique(face_patch):
+        at = np.unique(F[face_patch == q])
+        b, at = at[at < c], at[(at < c) | (vertex_patch[at] == q)]
+        D = V[b][None] - V[at][:, None]
+        d = np.linalg.norm(D, axis=2)
+        agree = np.clip(own[at] @ N_c[b].T, 0.0, None) ** 2
+        w = np.exp(-(d / np.median(d, axis=1, keepdims=True)) ** 2) * agree
+        fitted = w.sum(1) > 0
+        a = _quadric_directions(D[fitted], np.broadcast_to(N_c[b], D.shape)[fitted], w[fitted], own[at][fitted])
+        total[at[fitted]] += unit(a)
+        count[at[fitted]] += 1
+    return np.where(count[:, None] > 0, total / np.maximum(count, 1)[:, None], own)
+
+
+def propagated(variant, V, N_c, L, M, lu, Q_fc, c, near, exact=None, F=None, face_patch=None):
+    """``N* (n,3)`` on the surface ``V`` (faces ``F``, their patches ``face_patch``) by
+    ``variant`` (module docstring); ``exact``: the truth's normals (:func:`truth_normals`) for
+    the ``exact`` variant."""
     N = unit(np.vstack([N_c, lu.solve(-(Q_fc @ N_c))]))
     if variant == "exact":
         N[c:] = exact(V[c:])
-    if variant == "mismatch":
+    if variant in ("mismatch", "quadric"):
         from curvejax.geometry import vertex_normals
 
-        own = vertex_normals(V, F)
+        own = vertex_normals(V, F) if variant == "mismatch" else quadric_normals(V, F, face_patch, N_c, c)
         N = unit(np.vstack([N_c, own[c:] + lu.solve(-(Q_fc @ (N_c - own[:c])))]))
     for _ in range(STEPS if variant.startswith(("gauss", "codazzi")) else 0):
         D = (L @ N) / M[:, None]
@@ -145,12 +200,12 @@ def propagated(variant, V, N_c, L, M, lu, Q_fc, c, near, exact=None, F=None):
     return N
 
 
-def one_round(variant, V, problem, N_c, pattern, rim, near, exact=None):
+def one_round(variant, V, problem, N_c, pattern, rim, near, exact=None, face_patch=None):
     F, n, c = problem.F, problem.n, len(problem.X_c)
     L, M = laplacian_and_areas(V[F], F, n, pattern)
     Q_ff, Q_fc = fixed_blocks(biharmonic_matrix(L, M), c)
     lu = spl.splu(Q_ff.tocsc())
-    N = propagated(variant, V, N_c, L, M, lu, Q_fc, c, near, exact, F)
+    N = propagated(variant, V, N_c, L, M, lu, Q_fc, c, near, exact, F, face_patch)
     hvec = np.asarray(mean_curvature_vectors(V, N, F, M, n))
     H = np.asarray(targets_from_hvec(hvec, N, "signed", rim))
     X = np.vstack([problem.X_c, lu.solve(-(Q_fc @ problem.X_c) - (L @ H)[c:])])
@@ -192,8 +247,20 @@ def angle_rows(name, V, problem, N_c, pattern, exact):
     return rows
 
 
+def curve_angle(V, F, N_c, rim):
+    """The RMS angle in degrees between the vertex normals of ``V, F`` and the unit input
+    normals ``N_c (c,3)`` at the curve vertices off the open boundary (``rim (n,)``)."""
+    from curvejax.geometry import vertex_normals
+    from curvejax.metrics import normal_angle
+
+    c = len(N_c)
+    N = np.concatenate([N_c, vertex_normals(V, F)[c:]])  # the free vertices' angles are 0
+    return float(np.sqrt(np.mean(normal_angle(N, V, F)[:c][~rim[:c]] ** 2)))
+
+
 def rows_for(name, net, distance):
-    problem = Problem.of(discretize(net))
+    disc = discretize(net)
+    problem = Problem.of(disc)
     F, n, c = problem.F, problem.n, len(problem.X_c)
     size = network_size(problem.X_c)
     model, _ = build_model(problem)
@@ -207,18 +274,19 @@ def rows_for(name, net, distance):
         V, move = V0, 100 * largest_move(V_star, V0, size)
         for k in range(ROUNDS + 1):
             if k:
-                X = one_round(variant, V, problem, N_c, pattern, rim, near, exact)
+                X = one_round(variant, V, problem, N_c, pattern, rim, near, exact,
+                              disc.tessellation.face_patch)
                 V, move = X, 100 * largest_move(V, X, size)
             d = distance(V)
             rows.append(dict(network=name, variant=variant, round=k, rms=float(np.sqrt(np.mean(d**2))),
-                             max=float(d.max()), move=move))
+                             max=float(d.max()), move=move, curve_angle=curve_angle(V, F, N_c, rim)))
     return rows, angles
 
 
 def run(quick: bool, out):
     from curvejax import examples
 
-    names = ("sphere", "torus", "spot") if quick else ANALYTIC + examples.REAL_SHAPES
+    names = ("sphere", "torus", "spot") if quick else ANALYTIC + ("tilted-ellipsoid",) + examples.REAL_SHAPES
     rows, angles = [], []
     for name, (net, d) in with_truth(names).items():
         r, a = rows_for(name, net, d)
