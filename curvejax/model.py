@@ -34,6 +34,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from . import require_x64
+from .algebraic import PatchFits, fitted_normals, fitted_vertices, patch_fits
 from .baselines import baseline_matrices, method4
 from .curvature import opposite_edges, targets_from_normals
 from .cycles import Cycles, find_cycles
@@ -44,7 +45,7 @@ from .network import CurveNetwork
 from .operators import LaplacianPattern, cotangents, laplacian_and_areas, voronoi_areas
 from .options import HOST_BASELINES, Options
 from .propagate import biharmonic_matrix, propagate, propagate_normals
-from .refine import Rounds, largest_move, network_size, normal_update, refined, rounds_taken, taken
+from .refine import Rounds, largest_move, network_size, normal_update, refined, taken
 from .resample import Resampling, resample, round_up
 from .solvers import (SolvedProduct, min_quad_with_fixed, raised_as_solve_error, shared_analyses,
                       solver_of)
@@ -124,7 +125,8 @@ class Problem:
     the positions of the constrained vertices ``0..c-1``; ``S (c,P)`` the linear map from
     input normals to their (unnormalised) normals; ``n_hard`` how many of them stay hard under
     soft constraints; ``constraint_edges (e,2)`` the edges between constrained vertices along
-    which soft constraints are measured.
+    which soft constraints are measured; ``face_patch (m,)`` each face's patch (None for a
+    given mesh), where the refinement rounds fit their normal field (``algebraic.py``).
     """
 
     F: np.ndarray
@@ -134,6 +136,7 @@ class Problem:
     S: sp.spmatrix
     n_hard: int
     constraint_edges: np.ndarray
+    face_patch: np.ndarray | None = None
 
     @classmethod
     def of(cls, disc: Discretization) -> "Problem":
@@ -141,7 +144,8 @@ class Problem:
         per-patch planar coordinates as the first Laplacian's geometry, and the nodes hard."""
         tess, rs = disc.tessellation, disc.resampling
         edges = np.concatenate([np.stack([g.vertices[:-1], g.vertices[1:]], 1) for g in rs.segments])
-        return cls(tess.F, planar_corners(tess, rs.points), len(tess.V0), rs.points, rs.S, rs.n_nodes, edges)
+        return cls(tess.F, planar_corners(tess, rs.points), len(tess.V0), rs.points, rs.S, rs.n_nodes, edges,
+                   tess.face_patch)
 
     @cached_property
     def pattern(self) -> LaplacianPattern:
@@ -186,7 +190,9 @@ class Model:
     areas; ``E_star (m,3,3)`` the faces' edges that formula (1) takes from them
     (``curvature.opposite_edges``); ``rim (n,)`` marks the vertices on the mesh's open boundary;
     ``normals`` the propagation of ``N*`` (``propagate.propagate``); ``energy`` the final solve;
-    ``rounds`` the refinement rounds the map takes after it, if any (``refine.Rounds``).
+    ``rounds`` the refinement rounds the map takes after it, if any (``refine.Rounds``);
+    ``fits`` the patches whose ``N*`` is a fitted polynomial's gradient at ``V_star``
+    (``algebraic.py``; a refinement round's model only).
     """
 
     S: SparseMap
@@ -201,13 +207,15 @@ class Model:
     curvature: str = field(metadata=dict(static=True))
     method: str = field(metadata=dict(static=True))
     rounds: Rounds | None = None
+    fits: tuple[PatchFits, ...] = ()
 
 
 @jax.jit
 def propagated_normals(model: Model, normals_in: jax.Array) -> jax.Array:
-    """``N* (n,3)`` from the input normals ``(P,3)``: resampled, normalised, propagated."""
+    """``N* (n,3)`` from the input normals ``(P,3)``: resampled, normalised, propagated, and
+    on ``model.fits``' patches the fitted gradients at ``V_star`` (``algebraic.fitted_normals``)."""
     N_c = normalize(model.S @ normals_in)
-    return propagate_normals(model.normals, N_c)
+    return fitted_normals(model.fits, model.V_star, N_c, propagate_normals(model.normals, N_c))
 
 
 @jax.jit
@@ -238,7 +246,7 @@ def vertices_from_normals(model: Model, normals_in: jax.Array) -> jax.Array:
 
 @raised_as_solve_error()
 def build_model(problem: Problem, options: Options = Options(), many_solves: bool = False,
-                initial: np.ndarray | None = None) -> tuple[Model, dict]:
+                initial: np.ndarray | None = None, fits: tuple[PatchFits, ...] = ()) -> tuple[Model, dict]:
     """Operators, propagation of ``V*``, factorisations and the final system for ``problem``:
     ``(model, timings)``. The model owns its factors (``solvers``).
 
@@ -248,7 +256,8 @@ def build_model(problem: Problem, options: Options = Options(), many_solves: boo
     which makes faster back-substitution worth a costlier factorisation (``solvers.direct``).
     ``initial (n,3)``: the surface to take the metric, ``N*`` and formula (1) from instead of
     the biharmonic ``V*`` (a refinement round, ``refine.py``; method ``"ours"`` with
-    ``laplacian="initial"``, which the caller checks).
+    ``laplacian="initial"``, which the caller checks); ``fits`` the patches whose ``N*`` is then
+    a fitted gradient's (``algebraic.patch_fits``).
     """
     require_x64()
     method, energy, soft_weight = options.method, options.energy, options.soft_weight
@@ -312,7 +321,8 @@ def build_model(problem: Problem, options: Options = Options(), many_solves: boo
     es = energy_system(same or fixed(soft_matrix(Q, w), k, factors), G, problem.X_c, w)
     clock("factorize")
     model = Model(SparseMap.of(problem.S), X_c, V_star, A_star, opposite_edges(V_star, F, A_star),
-                  jnp.asarray(pattern.open_boundary()), F, interpolant2, es, options.curvature, method)
+                  jnp.asarray(pattern.open_boundary()), F, interpolant2, es, options.curvature, method,
+                  fits=fits)
     return model, timings
 
 
@@ -390,7 +400,8 @@ class Solution(NamedTuple):
     (``initial_vertices`` still ``V*``), and ``moves``: for each connected component of the mesh
     (``LaplacianPattern.components``' labels), as for ``refine.taken``, the largest vertex move
     (``refine.largest_move``) of the paper's solve from ``V*``, then one per round tried, the
-    last refused if ``refine.taken`` says so (empty without rounds)."""
+    last refused if ``refine.taken`` says so (empty without rounds); ``rounds`` the number of
+    rounds each component took."""
 
     vertices: np.ndarray
     normals: np.ndarray
@@ -398,6 +409,7 @@ class Solution(NamedTuple):
     mean_curvature: np.ndarray
     timings: dict
     moves: tuple
+    rounds: tuple
 
 
 def solve_problem(problem: Problem, normals_in: np.ndarray, options: Options) -> Solution:
@@ -409,41 +421,54 @@ def solve_problem(problem: Problem, normals_in: np.ndarray, options: Options) ->
         model, timings = build_model(problem, options)
         first = evaluate(model, normals_in, timings, problem)
         del model  # its factors, before the rounds make theirs
-        V, N_star, h, moves = refine_on_host(problem, normals_in, options, rounds, first)
-    return Solution(V, N_star, first.initial_vertices, h, timings, moves)
+        V, N_star, h, moves, counts = refine_on_host(problem, normals_in, options, rounds, first)
+    return Solution(V, N_star, first.initial_vertices, h, timings, moves, counts)
 
 
 def refine_on_host(problem: Problem, normals_in, options: Options, rounds: int, first: Evaluation):
     """Up to ``rounds`` refinement rounds from the paper's surface ``first`` (its ``V``, ``N*``
     and ``h``; ``V*`` the biharmonic surface it was solved from), each a model built on the
-    current surface: ``(V (n,3), N* (n,3), h (n,), moves)``, ``moves`` as in :class:`Solution`.
-    Each connected component stops at the first of its rounds that ``refine.taken`` refuses,
-    keeping its surface while the others go on (the components are independent blocks of every
-    matrix, so each is surfaced as it would be alone); their seconds are added to
-    ``first.timings["refine"]``."""
+    current surface, its ``N*`` fitted where a polynomial fits the curves' normals
+    (``algebraic.py``): ``(V (n,3), N* (n,3), h (n,), moves, counts)``, ``moves`` and the rounds
+    ``counts`` taken as in :class:`Solution`. Each connected component stops at the first of
+    its rounds that ``refine.taken`` refuses, keeping its surface while the others go on (the
+    components are independent blocks of every matrix, so each is surfaced as it would be
+    alone); their seconds are added to ``first.timings["refine"]``."""
     V, N_star, h = (np.array(a) for a in (first.vertices, first.normals, first.mean_curvature))
     timings, labels, c = first.timings, problem.pattern.components, len(problem.X_c)
     parts = [np.flatnonzero(labels == k) for k in range(labels.max() + 1)] if rounds else []
     sizes = [network_size(problem.X_c[p[p < c]]) for p in parts]  # the curve vertices come first
     moves = [[largest_move(first.initial_vertices[p], V[p], size)] for p, size in zip(parts, sizes)]
-    going = list(range(len(parts)))
+    fits = round_fits(problem, normals_in) if rounds else ()
+    on = fitted_vertices(fits, problem.n)
+    fitted = [bool(on[p[p >= c]].all()) for p in parts]
+    counts, going = [0] * len(parts), list(range(len(parts)))
     for _ in range(rounds):
         if not going:
             break
         t = time.perf_counter()
-        model, _ = build_model(problem, options, initial=V)
+        model, _ = build_model(problem, options, initial=V, fits=fits)
         X, N_round, _, h_round, _ = evaluate(model, normals_in, {}, problem)
         del model
         X = normal_update(V, X, problem.F)
         for k in list(going):
             p = parts[k]
             moves[k].append(largest_move(V[p], X[p], sizes[k]))
-            if taken(moves[k]):
+            if taken(moves[k], fitted[k]):
                 V[p], N_star[p], h[p] = X[p], N_round[p], h_round[p]
+                counts[k] += 1
             else:
                 going.remove(k)
         timings["refine"] = timings.get("refine", 0.0) + time.perf_counter() - t
-    return V, N_star, h, tuple(map(tuple, moves))
+    return V, N_star, h, tuple(map(tuple, moves)), tuple(counts)
+
+
+def round_fits(problem: Problem, normals_in) -> tuple[PatchFits, ...]:
+    """The patches of ``problem`` whose ``N*`` the rounds fit (``algebraic.patch_fits``), for the
+    input normals ``normals_in (P,3)``."""
+    N_c = np.asarray(problem.S @ np.asarray(normals_in))
+    N_c = N_c / np.linalg.norm(N_c, axis=1, keepdims=True)
+    return patch_fits(problem.X_c, N_c, problem.F, problem.face_patch, problem.n)
 
 
 def with_rounds(model: Model, problem: Problem, normals_in, options: Options, rounds: int) -> Model:
@@ -452,10 +477,9 @@ def with_rounds(model: Model, problem: Problem, normals_in, options: Options, ro
     (``refine.Rounds``): the map is then smooth in the normals. ``model`` itself when none is
     taken."""
     with shared_analyses():  # one analysis for every trial round's factor
-        moves = refine_on_host(problem, normals_in, options, rounds,
-                               evaluate(model, normals_in, {}, problem))[-1]
-    counts = [rounds_taken(m) for m in moves]
+        counts = refine_on_host(problem, normals_in, options, rounds,
+                                evaluate(model, normals_in, {}, problem))[-1]
     if not any(counts):
         return model
-    return replace(model, rounds=Rounds.of(problem.F, problem.pattern,
-                                           problem.X_c, counts, options.curvature))
+    return replace(model, rounds=Rounds.of(problem.F, problem.pattern, problem.X_c, counts,
+                                           options.curvature, round_fits(problem, normals_in)))

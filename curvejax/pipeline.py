@@ -54,6 +54,7 @@ class Surface:
     fallback: tuple = ()
     spacing: float = 0.0
     refinement: tuple = ()
+    rounds: tuple = ()
 
     @property
     def n_free(self) -> int:
@@ -70,6 +71,7 @@ class Surface:
             options={k: v if isinstance(v, (str, int, float, bool, type(None))) else repr(v)
                      for k, v in self.options.items()},
             refinement_moves=[[round(m, 6) for m in moves] for moves in self.refinement],
+            refinement_rounds=list(self.rounds),
         )
 
     def vertex_data(self) -> dict[str, np.ndarray]:
@@ -161,8 +163,8 @@ def surface(net: CurveNetwork | str | os.PathLike, spacing: float | None = None,
     and None (the default) ``options.ROUNDS`` rounds where they apply, none elsewhere.
     ``Surface.refinement`` records, for each connected component of the mesh, the largest vertex
     move of the paper's solve from ``V*`` and of each round tried, in units of the component's
-    size (``refine.network_size``, ``refine.taken``); ``Surface.options["refine"]`` the rounds
-    allowed.
+    size (``refine.network_size``, ``refine.taken``), and ``Surface.rounds`` how many rounds it
+    took; ``Surface.options["refine"]`` the rounds allowed.
 
     The defaults are :class:`~curvejax.options.Options`'s (``tests/test_cli_help.py`` checks
     that they agree), which checks the values.
@@ -180,7 +182,7 @@ def surface(net: CurveNetwork | str | os.PathLike, spacing: float | None = None,
     s = solve_problem(Problem.of(disc), net.normals, options)
     return Surface(s.vertices, tess.F, tess.constrained, s.normals, s.initial_vertices, s.mean_curvature,
                    {**disc.timings, **s.timings}, _as_used(options), tess.fallback,
-                   disc.resampling.spacing, s.moves)
+                   disc.resampling.spacing, s.moves, s.rounds)
 
 
 def _as_used(options: Options, differentiable: bool = False) -> dict:
@@ -238,7 +240,8 @@ def surface_mesh(V0: np.ndarray, F: np.ndarray, b: np.ndarray, positions: np.nda
     options = Options(**options)
     s = solve_problem(problem, normals / lengths, options)
     return Surface(s.vertices[rank], F, b, s.normals[rank], s.initial_vertices[rank],
-                   s.mean_curvature[rank], s.timings, _as_used(options), refinement=s.moves)
+                   s.mean_curvature[rank], s.timings, _as_used(options), refinement=s.moves,
+                   rounds=s.rounds)
 
 
 class NormalsToVertices:

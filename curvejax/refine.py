@@ -39,6 +39,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.experimental import sparse as jsparse
 
+from .algebraic import PatchFits, fitted_normals
 from .curvature import mean_curvature_vectors_on, opposite_edges, targets_from_hvec
 from .errors import SolveError
 from .geometry import dot, normalize, vertex_normals, vertex_normals_jax
@@ -56,23 +57,25 @@ STEP_RATIO = 0.2
 MIN_FRACTION = 0.05
 
 
-def taken(moves) -> bool:
+def taken(moves, fitted: bool = False) -> bool:
     """Whether the last round is taken, ``moves`` the largest vertex moves (:func:`largest_move`,
     in units of the network's size) of the paper's solve from ``V*`` and then of each round so
     far: its step is no larger than the one before, and for the first round at least
     :data:`FIRST_STEP`, for a later one at least :data:`STEP_RATIO` of the step before and
-    :data:`MIN_FRACTION` of the paper's."""
+    :data:`MIN_FRACTION` of the paper's. ``fitted``: every free vertex's ``N*`` is a fitted
+    polynomial's gradient (``algebraic.py``), which has none of the biharmonic propagation's
+    bias that :data:`FIRST_STEP` guards against, so a first round needs no least step."""
     last, before = moves[-1], moves[-2]
     if len(moves) == 2:
-        return FIRST_STEP <= last <= before
+        return (fitted or FIRST_STEP <= last) and last <= before
     return STEP_RATIO * before <= last <= before and last >= MIN_FRACTION * moves[0]
 
 
-def rounds_taken(moves) -> int:
-    """How many rounds were taken, ``moves`` as for :func:`taken` (the paper's step first, then
-    one per round tried; rounds stop at the first refusal)."""
+def rounds_taken(moves, fitted: bool = False) -> int:
+    """How many rounds were taken, ``moves`` and ``fitted`` as for :func:`taken` (the paper's
+    step first, then one per round tried; rounds stop at the first refusal)."""
     tried = max(len(moves) - 1, 0)
-    return tried if tried == 0 or taken(moves) else tried - 1
+    return tried if tried == 0 or taken(moves, fitted) else tried - 1
 
 
 def normal_update(V: np.ndarray, X: np.ndarray, F: np.ndarray) -> np.ndarray:
@@ -143,8 +146,9 @@ class Rounds:
     """What :func:`refined` needs: the faces ``F (m,3)``, ``slot (m,12)`` and ``index (nnz,2)``
     of the Laplacian's pattern (``operators.LaplacianPattern``), the open-boundary vertices
     ``rim (n,)``, the curve positions ``X_c (c,3)``, the rounds ``count (n,)`` that each
-    vertex's component takes; static: the host solves, the most rounds any component takes and
-    formula (1)'s ``curvature``. Hard constraints and the area energy (the defaults) only."""
+    vertex's component takes, the patches whose ``N*`` is fitted (``algebraic.PatchFits``);
+    static: the host solves, the most rounds any component takes and formula (1)'s
+    ``curvature``. Hard constraints and the area energy (the defaults) only."""
 
     F: jax.Array
     slot: jax.Array
@@ -152,21 +156,22 @@ class Rounds:
     rim: jax.Array
     X_c: jax.Array
     count: jax.Array
+    fits: tuple[PatchFits, ...]
     solves: MetricSolves = field(metadata=dict(static=True))
     rounds: int = field(metadata=dict(static=True))
     curvature: str = field(metadata=dict(static=True))
 
     @classmethod
-    def of(cls, F, pattern, X_c, counts, curvature: str) -> "Rounds":
+    def of(cls, F, pattern, X_c, counts, curvature: str, fits: tuple[PatchFits, ...] = ()) -> "Rounds":
         """``counts (K,)``: the rounds of each connected component (``pattern.components``'
-        labels), at least one of them one or more."""
+        labels), at least one of them one or more; ``fits`` as :func:`algebraic.patch_fits`."""
         counts = np.asarray(counts, np.int64)
         if counts.max(initial=0) < 1:
             raise ValueError(f"Rounds needs at least one round, got {counts.tolist()}")
         return cls(jnp.asarray(F), jnp.asarray(pattern.slot),
                    jnp.asarray(np.stack([pattern.rows, pattern.cols], 1)),
                    jnp.asarray(pattern.open_boundary()), jnp.asarray(X_c),
-                   jnp.asarray(counts[pattern.components]),
+                   jnp.asarray(counts[pattern.components]), tuple(fits),
                    MetricSolves(pattern, len(X_c)), int(counts.max()), curvature)
 
 
@@ -186,7 +191,7 @@ def refined(r: Rounds, V: jax.Array, N_c: jax.Array, N: jax.Array, h: jax.Array)
 
 def refine_round(r: Rounds, V: jax.Array, N_c: jax.Array):
     """One round from the surface ``V (n,3)``, differentiable in ``V`` and ``N_c (c,3)``: the
-    metric of ``V``, ``N*`` propagated with it, formula (1) on ``V`` and ``N*``, the solve of
+    metric of ``V``, ``N*`` propagated with it (fitted on ``r.fits``' patches), formula (1) on ``V`` and ``N*``, the solve of
     (3) with energy (2) (area weights: ``L_s M^-1 L_s V_f = -L_s M^-1 L_s V_c - L_s H``), and
     the normal part of the update: ``(V', N* (n,3), h (n,))``, ``h = H . N*``."""
     n, c = V.shape[0], r.X_c.shape[0]
@@ -212,7 +217,7 @@ def refine_round(r: Rounds, V: jax.Array, N_c: jax.Array):
     def known(X_c):
         return jnp.concatenate([X_c, jnp.zeros((n - c, X_c.shape[1]), X_c.dtype)])
 
-    N = normalize(jnp.concatenate([N_c, solve(-Q(known(N_c))[c:])]))
+    N = fitted_normals(r.fits, V, N_c, normalize(jnp.concatenate([N_c, solve(-Q(known(N_c))[c:])])))
     hvec = mean_curvature_vectors_on(opposite_edges(V, r.F, M), N, r.F, n)
     H = targets_from_hvec(hvec, N, r.curvature, r.rim)
     X = jnp.concatenate([r.X_c, solve(-Q(known(r.X_c))[c:] - (L @ H)[c:])])

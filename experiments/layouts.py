@@ -31,7 +31,6 @@ from tqdm import tqdm
 from curvejax import tessellate as tess_module
 from curvejax.model import Discretization, Problem, discretize, solve_problem
 from curvejax.options import Options
-from curvejax.refine import rounds_taken
 from _experiment import ANALYTIC, arguments, with_truth, write_csv
 
 def conformal(disc: Discretization, V: np.ndarray):
@@ -71,8 +70,7 @@ def rows_of(name, net, distance) -> list[dict]:
             s = solve_problem(Problem.of(disc), net.normals, Options(refine=refine))
             d = distance(s.vertices)
             row.update({f"{key}_rms": float(np.sqrt(np.mean(d**2))), f"{key}_max": float(d.max())})
-        (moves,) = s.moves  # every network here is one component
-        row["rounds"] = rounds_taken(moves)
+        row["rounds"] = s.rounds[0]  # every network here is one component
         rows.append(row)
     return rows
 

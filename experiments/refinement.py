@@ -35,7 +35,7 @@ from curvejax import examples
 from curvejax.errors import CurvejaxError
 from curvejax.operators import laplacian_and_areas
 from curvejax.model import Problem, build_model, discretize, evaluate
-from curvejax.refine import largest_move, network_size, normal_update, rounds_taken
+from curvejax.refine import largest_move, network_size, normal_update
 from _experiment import ANALYTIC, arguments, print_rows, with_truth, write_csv
 
 ROUNDS = 5
@@ -58,7 +58,7 @@ def table(name, net, distance, factor) -> dict:
                     f"{key}_seconds": seconds})
         if refine:
             (moves,) = s.refinement  # every network here is one component
-            row.update(n_vertices=len(s.vertices), rounds=rounds_taken(moves),
+            row.update(n_vertices=len(s.vertices), rounds=s.rounds[0],
                        moves=" ".join(f"{100 * m:.3g}" for m in moves))
     return row
 

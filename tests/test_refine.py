@@ -69,12 +69,17 @@ def test_a_round_is_taken_while_the_steps_shrink_steadily():
     assert not taken([0.1, 0.05, 0.0049])  # under 5% of the paper's step
     assert rounds_taken([]) == 0 and rounds_taken([0.01, 0.004]) == 0
     assert rounds_taken([0.05, 0.03, 0.01, 0.003]) == 3 and rounds_taken([0.03, 0.01, 0.011]) == 1
+    # with every N* fitted (algebraic.py) a first round needs no least step, later ones as before
+    assert taken([0.01, 0.004], fitted=True) and not taken([0.006, 0.0061], fitted=True)
+    assert rounds_taken([0.04, 0.001, 0.0001], fitted=True) == 1
 
 
-def test_sphere_takes_no_round_and_keeps_the_paper_surface():
-    """Where V* is close to the shape (an analytic network), the first round moves the surface by
-    less than ``FIRST_STEP`` of the network's size: it is not taken, and the surface is the
-    paper's, to the bit."""
+def test_sphere_takes_no_round_and_keeps_the_paper_surface(monkeypatch):
+    """Where V* is close to the shape (an analytic network) and ``N*`` is the biharmonic
+    propagation (no fit: ``algebraic.MISFIT`` 0), the first round moves the surface by less than
+    ``FIRST_STEP`` of the network's size: it is not taken, and the surface is the paper's, to
+    the bit."""
+    monkeypatch.setattr("curvejax.algebraic.MISFIT", 0.0)
     net = examples.sphere(spacing=0.1)
     one = curvejax.surface(net, spacing=0.1, refine=0)
     refined = curvejax.surface(net, spacing=0.1)  # the default: up to ROUNDS rounds

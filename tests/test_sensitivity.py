@@ -61,9 +61,10 @@ def test_sensitivity_matches_central_differences(coarse, backend):
 def test_a_gradient_transposes_each_solve_once(coarse):
     """Reverse mode adds one transposed back-substitution per forward one, with the same factor,
     and nothing else on the host: 2 host solves for a re-solve, 4 for a gradient of a loss that
-    is not linear in the vertices (its cotangent needs them)."""
-    net, fns = coarse
-    model, n0 = fns["direct"].model, jnp.asarray(net.normals)
+    is not linear in the vertices (its cotangent needs them). The paper's map: the default's
+    fitted round on this sphere (``algebraic.py``) adds its own."""
+    net, _ = coarse
+    model, n0 = curvejax.normals_to_vertices(net, solver="direct", refine=0)[0].model, jnp.asarray(net.normals)
     loss = lambda m, x: jnp.sum(vertices_from_normals(m, x) ** 2)  # noqa: E731
     assert host_calls(vertices_from_normals, model, n0) == 2
     assert host_calls(jax.jit(jax.value_and_grad(loss, argnums=1)), model, n0) == 4
