@@ -5,15 +5,16 @@ surface's gradient direction instead of the biharmonic propagation.
 The biharmonic propagation of unit normals (Section 3.4) is not a surface's normal field: even
 on a sphere it is flatter than the sphere's, and rounds that take it converge to a surface
 worse than the paper's (``experiments/refinement_normals.py``). A patch's boundary normals
-``N_j`` at the curve vertices ``x_j`` often say more: a sphere's, an ellipsoid's, a torus's
-or a plane's are exactly parallel to the gradient of a polynomial ``P`` of degree 2, 4 or 1.
+``N_j`` at the curve vertices ``x_j`` often say more: a sphere's, an ellipsoid's, a cylinder's
+or a plane's are exactly parallel to the gradient of a polynomial ``P`` of degree 2 or 1.
 For each degree of :data:`DEGREES` in turn, ``P`` is fitted by least squares on the directions,
 
     min_t  sum_j |(I - N_j N_j') grad P_t(x_j)|^2   subject to   sum_j N_j . grad P_t(x_j) = 1,
 
 (``t`` the coefficients of the monomials of degree 1..d, ``t = A^-1 b / (b' A^-1 b)``), and the
 first whose gradient is within :data:`MISFIT` degrees RMS of the normals, with at least
-:data:`SAMPLES_PER_COEFFICIENT` samples per coefficient, is kept. The test is made once per
+:data:`SAMPLES_PER_COEFFICIENT` samples per coefficient and no other polynomial nearly as good
+(:data:`DETERMINED`), is kept. The test is made once per
 network, on its own normals; the coefficients are then a smooth function of the normals, so the
 rounds stay differentiable. A patch no polynomial fits keeps the biharmonic ``N*``.
 """
@@ -27,16 +28,23 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-#: The polynomial degrees tried, lowest first: a plane, a quadric, then a quartic (a torus's
-#: implicit equation; a cubic fits none of the networks here that a quadric does not).
-DEGREES = (1, 2, 4)
+#: The polynomial degrees tried, lowest first: a plane, then a quadric (a sphere, an ellipsoid, a
+#: cylinder or a cone). A quartic would fit a torus's normals too, but its boundary curves leave
+#: it undetermined (:data:`DETERMINED`).
+DEGREES = (1, 2)
 #: The largest RMS angle, in degrees, between a fit's gradient and the boundary normals for the
 #: fit to be used: far above the analytic networks' resampling error and below every patch of the
 #: real shapes (``paper_figs/refinement_normals.md``).
 MISFIT = 0.05
-#: The ridge added to the fit's normal matrix, relative to its trace: the quartic fitted to a
-#: plane's, a sphere's or a torus's normals has (nearly) null directions (``P q`` for the surface's
-#: own ``P``), which would make the coefficients' derivatives ill-conditioned.
+#: A fit is used only if the second least eigenvalue of ``A`` (module docstring) is at least this
+#: fraction of its trace: one polynomial, up to scale, then fits the normals, and the field
+#: inside the patch is determined by them. A quadric's is 5.5e-4 to 1.4e-2 on the analytic
+#: networks here; a quartic's on the torus's patches 6e-11 to 1.6e-9 (on the sphere's, 0: ``P q``
+#: for any quadric ``q`` fits as well as ``P``), so that a turned normal would move the quartic's
+#: field in the whole patch tens of times more than the biharmonic ``N*`` moves.
+DETERMINED = 1e-5
+#: The ridge added to ``A``, relative to its trace, so that the fit's own null direction (the
+#: scale of ``P``, fixed by the constraint) does not make the solve singular.
 RIDGE = 1e-12
 #: A fit needs at least this many boundary samples per coefficient (each sample gives two
 #: equations), so that a small patch is not fitted exactly by a polynomial it does not follow.
@@ -71,15 +79,21 @@ def gradient_basis(D, exps, xp=np):
     return xp.stack([xp.stack([derivative(e, a) for e in exps], -1) for a in range(3)], -2)
 
 
-def fitted_coefficients(J, N, w=None, xp=np):
-    """``t (..., m)``: the module docstring's fit of the unit normals ``N (..., s, 3)`` by the
-    gradients ``J (..., s, 3, m) t``, the samples weighted by ``w (..., s)`` (padding 0);
-    differentiable in ``N`` with ``xp = jax.numpy``."""
+def normal_equations(J, N, w=None, xp=np):
+    """``(A (..., m, m), b (..., m))``: the module docstring's objective ``t' A t`` and
+    constraint ``b' t = 1`` for the unit normals ``N (..., s, 3)`` and the gradients
+    ``J (..., s, 3, m) t``, the samples weighted by ``w (..., s)`` (padding 0)."""
     w = xp.ones(N.shape[:-1]) if w is None else w
     PJ = J - N[..., :, None] * xp.einsum("...sd,...sdq->...sq", N, J)[..., None, :]  # (I - N N') J
     A = xp.einsum("...s,...sdp,...sdq->...pq", w, J, PJ)
+    return A, xp.einsum("...s,...sd,...sdq->...q", w, N, J)
+
+
+def fitted_coefficients(J, N, w=None, xp=np):
+    """``t (..., m)``: the module docstring's fit, ``J``, ``N``, ``w`` as for
+    :func:`normal_equations`; differentiable in ``N`` with ``xp = jax.numpy``."""
+    A, b = normal_equations(J, N, w, xp)
     A = A + RIDGE * xp.trace(A, axis1=-2, axis2=-1)[..., None, None] * xp.eye(A.shape[-1])
-    b = xp.einsum("...s,...sd,...sdq->...q", w, N, J)
     t = xp.linalg.solve(A, b[..., None])[..., 0]
     return t / xp.sum(b * t, axis=-1, keepdims=True)
 
@@ -150,7 +164,9 @@ def patch_fits(X_c: np.ndarray, N_c: np.ndarray, F: np.ndarray, face_patch: np.n
             if len(samples) < SAMPLES_PER_COEFFICIENT * len(exps):
                 break
             J = gradient_basis((X_c[samples] - origin) / scale, exps)
-            if misfit(J, N_c[samples], fitted_coefficients(J, N_c[samples])) <= MISFIT:
+            A = normal_equations(J, N_c[samples])[0]
+            second = np.linalg.eigvalsh(A)[1] / np.trace(A)
+            if second >= DETERMINED and misfit(J, N_c[samples], fitted_coefficients(J, N_c[samples])) <= MISFIT:
                 by_degree[degree].append((samples, inner))
                 break
     return tuple(PatchFits.of(f, X_c, exponents(d)) for d, f in by_degree.items() if f)

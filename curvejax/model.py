@@ -45,7 +45,7 @@ from .network import CurveNetwork
 from .operators import LaplacianPattern, cotangents, laplacian_and_areas, voronoi_areas
 from .options import HOST_BASELINES, Options
 from .propagate import biharmonic_matrix, propagate, propagate_normals
-from .refine import Rounds, largest_move, network_size, normal_update, refined, taken
+from .refine import Rounds, largest_move, may_go_on, network_size, normal_update, refined, taken
 from .resample import Resampling, resample, round_up
 from .solvers import (SolvedProduct, min_quad_with_fixed, raised_as_solve_error, shared_analyses,
                       solver_of)
@@ -400,7 +400,8 @@ class Solution(NamedTuple):
     (``initial_vertices`` still ``V*``), and ``moves``: for each connected component of the mesh
     (``LaplacianPattern.components``' labels), as for ``refine.taken``, the largest vertex move
     (``refine.largest_move``) of the paper's solve from ``V*``, then one per round tried, the
-    last refused if ``refine.taken`` says so (empty without rounds); ``rounds`` the number of
+    last refused if ``refine.taken`` says so (none is tried after a round that
+    ``refine.may_go_on`` ends; empty without rounds); ``rounds`` the number of
     rounds each component took."""
 
     vertices: np.ndarray
@@ -457,6 +458,8 @@ def refine_on_host(problem: Problem, normals_in, options: Options, rounds: int, 
             if taken(moves[k], fitted[k]):
                 V[p], N_star[p], h[p] = X[p], N_round[p], h_round[p]
                 counts[k] += 1
+                if not may_go_on(moves[k]):  # no need to try a round that cannot be taken
+                    going.remove(k)
             else:
                 going.remove(k)
         timings["refine"] = timings.get("refine", 0.0) + time.perf_counter() - t

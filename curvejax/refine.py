@@ -22,7 +22,12 @@ surface ``V``: cotangent weights and areas of ``V``, ``N*`` propagated with them
   network's size (and no more than the paper's solve moved ``V*``), and later ones while the
   steps shrink steadily, not abruptly: each at least :data:`STEP_RATIO` times the one before
   and no larger, and at least :data:`MIN_FRACTION` of the paper's step (:func:`taken`). The
-  first refused round stops them, keeping the previous surface.
+  first refused round stops them, keeping the previous surface; so does a round after which no
+  later one could be taken (:func:`may_go_on`), without trying one.
+
+Where a polynomial fits a patch's boundary normals (``algebraic.py``), a round's ``N*`` there is
+its gradient; where every free vertex's is, the first round is taken whatever its step, since
+that ``N*`` has none of the bias that :data:`FIRST_STEP` guards against.
 
 Each connected component of the mesh takes its own rounds, by its own steps and size, so that
 a mesh of several is surfaced as each would be alone (as ``energy.py``'s scales are).
@@ -69,6 +74,13 @@ def taken(moves, fitted: bool = False) -> bool:
     if len(moves) == 2:
         return (fitted or FIRST_STEP <= last) and last <= before
     return STEP_RATIO * before <= last <= before and last >= MIN_FRACTION * moves[0]
+
+
+def may_go_on(moves) -> bool:
+    """Whether a round after those of ``moves`` (as for :func:`taken`, every round taken) could
+    be taken at all: a later step must be no larger than the last and at least
+    :data:`MIN_FRACTION` of the paper's, so none can once the last is under that."""
+    return moves[-1] >= MIN_FRACTION * moves[0]
 
 
 def rounds_taken(moves, fitted: bool = False) -> int:

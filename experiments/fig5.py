@@ -69,7 +69,7 @@ def colour_limits(values: list[np.ndarray], measure: str) -> tuple[float, float]
 def run(quick: bool = False, out: Path = Path("paper_figs")) -> list[Path]:
     out.mkdir(parents=True, exist_ok=True)
     results = {}
-    for shape, method, net, s in surfaces(quick, desc="fig5 surfaces"):
+    for shape, method, net, s in surfaces(quick, desc="fig5 surfaces", methods=ORDER):
         curves = [net.points[c.indices] for c in net.curves]
         results[shape, method] = (s, maps(shape, s), curves)
     panels, summary = [], []

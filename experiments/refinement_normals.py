@@ -10,7 +10,10 @@ the default spacing, on the analytic networks, the tilted ellipsoid and the real
 ``N*`` made in several ways, everything else as in ``refine.py`` (the normal part of each update
 kept), host-side with SciPy's LU:
 
-- ``biharmonic``: ``refine.py``'s propagation, ``Q_ff N_f = -Q_fc N_c``, normalised;
+- ``biharmonic``: the paper's propagation, ``Q_ff N_f = -Q_fc N_c``, normalised (``refine.py``'s
+  where no patch is fitted);
+- ``algebraic``: ``refine.py``'s ``N*``: ``biharmonic``, with the free vertices of each patch whose
+  boundary normals a polynomial fits taking its gradient (``curvejax/algebraic.py``);
 - ``exact``: the truth's own normals at the free vertices, an oracle no input gives: closed form
   on the sphere, torus and ellipsoid, elsewhere the truth mesh's vertex normals interpolated at
   each vertex's nearest point on it (:func:`truth_normals`). Where even these leave the
@@ -69,7 +72,7 @@ from curvejax.solvers import fixed_blocks
 from curvejax.refine import largest_move, network_size, normal_update
 from _experiment import ANALYTIC, arguments, print_rows, with_truth, write_csv
 
-VARIANTS = ("biharmonic", "exact", "gauss", "gauss-far", "gauss-clip", "gauss-ext", "codazzi",
+VARIANTS = ("biharmonic", "algebraic", "exact", "gauss", "gauss-far", "gauss-clip", "gauss-ext", "codazzi",
             "mismatch", "quadric")
 ROUNDS, STEPS, RINGS, PERCENTILE = 6, 3, 2, 5
 #: the distances from the curves, in edges, that the angles are binned by
@@ -176,6 +179,13 @@ def propagated(variant, V, N_c, L, M, lu, Q_fc, c, near, exact=None, F=None, fac
     N = unit(np.vstack([N_c, lu.solve(-(Q_fc @ N_c))]))
     if variant == "exact":
         N[c:] = exact(V[c:])
+    if variant == "algebraic":
+        import jax.numpy as jnp
+
+        from curvejax.algebraic import fitted_normals, patch_fits
+
+        fits = patch_fits(V[:c], N_c, F, face_patch, len(V))
+        N = np.asarray(fitted_normals(fits, jnp.asarray(V), jnp.asarray(N_c), jnp.asarray(N)))
     if variant in ("mismatch", "quadric"):
         from curvejax.geometry import vertex_normals
 

@@ -49,8 +49,11 @@ SHAPES = {
     "torus": Shape(lambda h: examples.torus(spacing=h), metrics.torus_distance,
                    examples.TORUS_SPACING, 0.25),
 }
-#: Table 1's row order.
-METHODS = ("ours", "method4", "biharmonic", "triharmonic")
+#: Table 1's row order: "ours" is the default (with its refinement rounds), "paper" the paper's
+#: one-shot surface (``refine=0``), the rest the baselines.
+METHODS = ("ours", "paper", "method4", "biharmonic", "triharmonic")
+#: The surface options of each row.
+OPTIONS = {"paper": dict(refine=0)}
 COLUMNS = ("shape", "method", "n_free", "n_constrained", "min", "max", "mean", "rms")
 #: Table 1 of the paper (free / constrained vertices, distance on the free vertices).
 PAPER = {
@@ -64,6 +67,7 @@ PAPER = {
     ("torus", "triharmonic"): (24321, 564, 0.0016, 0.6068, 0.3255, 0.3626),
 }
 PAPER = {k: dict(zip(COLUMNS[2:], v)) for k, v in PAPER.items()}
+PAPER.update({(shape, "paper"): PAPER[shape, "ours"] for shape in ("sphere", "torus")})  # its method
 
 
 def spacing_of(shape: str, quick: bool, spacings: dict | None = None) -> float:
@@ -72,12 +76,12 @@ def spacing_of(shape: str, quick: bool, spacings: dict | None = None) -> float:
     return SHAPES[shape].quick_spacing if quick else SHAPES[shape].spacing
 
 
-def surfaces(quick: bool = False, spacings: dict | None = None, desc: str = "table1"):
-    """Yield ``(shape, method, net, surface)`` for every shape and method of Table 1, with a
-    progress bar; every method of a shape runs on the same network and spacing."""
+def surfaces(quick: bool = False, spacings: dict | None = None, desc: str = "table1", methods=METHODS):
+    """Yield ``(shape, method, net, surface)`` for every shape and each of ``methods`` (Table 1's
+    rows), with a progress bar; every method of a shape runs on the same network and spacing."""
     nets = {shape: SHAPES[shape].make(spacing_of(shape, quick, spacings)) for shape in SHAPES}
-    for shape, method in tqdm(list(itertools.product(SHAPES, METHODS)), desc=desc):
-        yield shape, method, nets[shape], curvejax.surface(nets[shape], method=method)
+    for shape, method in tqdm(list(itertools.product(SHAPES, methods)), desc=desc):
+        yield shape, method, nets[shape], curvejax.surface(nets[shape], **OPTIONS.get(method, dict(method=method)))
 
 
 def row(shape: str, method: str, s: curvejax.Surface, V: np.ndarray | None = None) -> dict:
@@ -100,7 +104,7 @@ def run(quick: bool = False, out: Path = Path("paper_figs"), spacings: dict | No
         rows.append(row(shape, method, s))
         if not notes:
             continue
-        if method == "ours":  # ours on the planar weights, the paper's
+        if method in ("ours", "paper"):  # ours on the planar weights, the paper's
             other_weights.append(row(shape, method, curvejax.surface(net, laplacian="planar")))
         else:  # a baseline on the weights of V*, ours'
             other_weights.append(row(shape, method, _on_weights_of_v_star(s, method)))
@@ -205,8 +209,8 @@ def markdown(rows, other_weights, variants, quick, spacings, seconds) -> str:
             "(the table's ours; a baseline runs through `surface_mesh` on `V*`, so that its first "
             "Laplacian comes from `V*`):", "",
             "| shape | method | planar weights | weights of `V*` |", "|---|---|---|---|"]
-        on_v_star = [r if r["method"] == "ours" else o for r, o in zip(rows, other_weights)]
-        planar = [o if r["method"] == "ours" else r for r, o in zip(rows, other_weights)]
+        on_v_star = [r if r["method"] in ("ours", "paper") else o for r, o in zip(rows, other_weights)]
+        planar = [o if r["method"] in ("ours", "paper") else r for r, o in zip(rows, other_weights)]
         lines += [f"| {a['shape']} | {a['method']} | {a['rms']:.5f} | {b['rms']:.5f} |"
                   for a, b in zip(planar, on_v_star)]
         sphere_ours = next(r for r in planar if (r["shape"], r["method"]) == ("sphere", "ours"))
@@ -247,6 +251,9 @@ NOTES = [
     "(4x4, the `examples.torus()` default) has about the paper's number of free vertices but more "
     "curve vertices (the paper's 564 suggest a coarser grid, and coarser grids are much harder "
     "for every method: see the README's torus grid table).",
+    "- *Rows.* \"ours\" is the default: the paper's surface, then the refinement rounds it takes "
+    "(here one, with `N*` fitted by a polynomial on every patch, `algebraic.py`); \"paper\" is the "
+    "paper's one-shot surface (`refine=0`), beside the paper's own figures for its method.",
     "- *Weights.* Ours takes its cotangent weights from the propagated `V*` (the default "
     "`laplacian=\"initial\"`); the three baselines take the planar weights of the per-patch "
     "triangulations, the paper's, with which the biharmonic baseline is `V*` itself. Both "

@@ -10,7 +10,7 @@ from curvejax.errors import OptionError
 from curvejax.geometry import vertex_normals
 from curvejax.options import ROUNDS
 from curvejax.refine import (FIRST_STEP, MIN_FRACTION, STEP_RATIO, largest_move, network_size,
-                             normal_update, rounds_taken, taken)
+                             may_go_on, normal_update, rounds_taken, taken)
 
 
 def grid(k=6):
@@ -72,6 +72,8 @@ def test_a_round_is_taken_while_the_steps_shrink_steadily():
     # with every N* fitted (algebraic.py) a first round needs no least step, later ones as before
     assert taken([0.01, 0.004], fitted=True) and not taken([0.006, 0.0061], fitted=True)
     assert rounds_taken([0.04, 0.001, 0.0001], fitted=True) == 1
+    # once a step is under 5% of the paper's, no later round can be taken: none is tried
+    assert not may_go_on([0.04, 0.00095]) and may_go_on([0.04, 0.0035])
 
 
 def test_sphere_takes_no_round_and_keeps_the_paper_surface(monkeypatch):

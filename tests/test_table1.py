@@ -16,7 +16,7 @@ def _check(rows, out):
                                             "max", "mean", "rms")
         read = list(reader)
     assert [(r["shape"], r["method"]) for r in read] == [
-        (s, m) for s in ("sphere", "torus") for m in ("ours", "method4", "biharmonic", "triharmonic")]
+        (s, m) for s in ("sphere", "torus") for m in ("ours", "paper", "method4", "biharmonic", "triharmonic")]
     for r in read:
         assert int(r["n_free"]) > 0 and int(r["n_constrained"]) > 0
         assert 0 <= float(r["min"]) <= float(r["mean"]) <= float(r["rms"]) <= float(r["max"])
@@ -31,12 +31,16 @@ def _check(rows, out):
 def test_coarse_table_schema_and_ranking(tmp_path):
     # coarser than --quick, without the notes' extra runs: the schema, and ours first
     rows = TABLE1["run"](out=tmp_path, spacings={"sphere": 0.1, "torus": 0.4}, notes=False)
-    assert len(rows) == 8
+    assert len(rows) == 10
     _check(rows, tmp_path)
 
 
 @pytest.mark.slow
 def test_full_table(tmp_path):
     rms = _check(TABLE1["run"](out=tmp_path), tmp_path)
-    # within the paper's figures for ours (measured 0.00043 and 0.0045)
+    # within the paper's figures for ours, and the paper's surface (refine=0) unchanged
     assert rms["sphere", "ours"] <= 0.0343 and rms["torus", "ours"] <= 0.1464
+    assert rms["sphere", "paper"] == pytest.approx(0.00044, abs=5e-6)
+    assert rms["torus", "paper"] == pytest.approx(0.00449, abs=5e-6)
+    # the fitted rounds (algebraic.py): 11x closer on both (0.00004, 0.00040)
+    assert rms["sphere", "ours"] < rms["sphere", "paper"] / 5 and rms["torus", "ours"] < rms["torus", "paper"] / 5
