@@ -34,14 +34,13 @@ import numpy as np
 DEGREES = (1, 2)
 #: The largest RMS angle, in degrees, between a fit's gradient and the boundary normals for the
 #: fit to be used: far above the analytic networks' resampling error and below every patch of the
-#: real shapes (``paper_figs/refinement_normals.md``).
+#: real shapes (the margins are in the README, "A fitted normal field where the curves say so").
 MISFIT = 0.05
 #: A fit is used only if the second least eigenvalue of ``A`` (module docstring) is at least this
 #: fraction of its trace: one polynomial, up to scale, then fits the normals, and the field
-#: inside the patch is determined by them. A quadric's is 5.5e-4 to 1.4e-2 on the analytic
-#: networks here; a quartic's on the torus's patches 6e-11 to 1.6e-9 (on the sphere's, 0: ``P q``
-#: for any quadric ``q`` fits as well as ``P``), so that a turned normal would move the quartic's
-#: field in the whole patch tens of times more than the biharmonic ``N*`` moves.
+#: inside the patch is determined by them. A quartic fitted to a torus's patch is not (on a
+#: sphere's, ``P q`` fits as well as ``P`` for any quadric ``q``), and a turned normal would then
+#: move its field in the whole patch far more than the biharmonic ``N*`` moves (README).
 DETERMINED = 1e-5
 #: The ridge added to ``A``, relative to its trace, so that the fit's own null direction (the
 #: scale of ``P``, fixed by the constraint) does not make the solve singular.

@@ -97,6 +97,7 @@ def test_sphere_takes_no_round_and_keeps_the_paper_surface(monkeypatch):
     d = np.abs(metrics.sphere_distance(refined.vertices))
     assert d.max() < 0.01  # the paper's accuracy on this coarse sphere, unchanged
     assert refined.stats()["refinement_moves"] == [[round(m, 6) for m in moves]]
+    assert refined.rounds == (0,) and refined.stats()["refinement_rounds"] == [0]
 
 
 def test_lilium_refined_is_closer_to_its_reference(shared):
