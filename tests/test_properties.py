@@ -252,13 +252,14 @@ def test_components_are_surfaced_as_each_alone(lilium, lilium_surfaces):
 
 
 def test_components_take_their_own_refinement_rounds(lilium, lilium_surfaces):
-    """The sphere takes no round and the petal some: side by side, each takes its own, by its
-    own steps and size, in ``surface`` and in the differentiable map alike."""
+    """The sphere takes its one round with the fitted ``N*`` (``algebraic.py``; none after it
+    could be taken) and the petal more: side by side, each takes its own, by its own steps,
+    size and fits, in ``surface`` and in the differentiable map alike."""
     _, h = lilium_surfaces
     net, both, alone = sphere_beside_petal(lilium, h)
     counts = list(both.rounds)
     assert counts == [s.rounds[0] for s in alone]
-    assert counts[0] == 0 and counts[1] >= 1
+    assert counts[0] == 1 and counts[1] > 1
     assert_surfaced_as_each_alone(both, alone, h)
     fn, n0 = curvejax.normals_to_vertices(net, spacing=h)
     assert fn.model.rounds.rounds == counts[1]
