@@ -422,15 +422,17 @@ def solve_problem(problem: Problem, normals_in: np.ndarray, options: Options) ->
         model, timings = build_model(problem, options)
         first = evaluate(model, normals_in, timings, problem)
         del model  # its factors, before the rounds make theirs
-        V, N_star, h, moves, counts = refine_on_host(problem, normals_in, options, rounds, first)
+        fits = round_fits(problem, normals_in) if rounds else ()
+        V, N_star, h, moves, counts = refine_on_host(problem, normals_in, options, rounds, first, fits)
     return Solution(V, N_star, first.initial_vertices, h, timings, moves, counts)
 
 
-def refine_on_host(problem: Problem, normals_in, options: Options, rounds: int, first: Evaluation):
+def refine_on_host(problem: Problem, normals_in, options: Options, rounds: int, first: Evaluation,
+                   fits: tuple[PatchFits, ...]):
     """Up to ``rounds`` refinement rounds from the paper's surface ``first`` (its ``V``, ``N*``
     and ``h``; ``V*`` the biharmonic surface it was solved from), each a model built on the
-    current surface, its ``N*`` fitted where a polynomial fits the curves' normals
-    (``algebraic.py``): ``(V (n,3), N* (n,3), h (n,), moves, counts)``, ``moves`` and the rounds
+    current surface, its ``N*`` fitted on the patches of ``fits`` (:func:`round_fits`):
+    ``(V (n,3), N* (n,3), h (n,), moves, counts)``, ``moves`` and the rounds
     ``counts`` taken as in :class:`Solution`. Each connected component stops at the first of
     its rounds that ``refine.taken`` refuses, keeping its surface while the others go on (the
     components are independent blocks of every matrix, so each is surfaced as it would be
@@ -440,7 +442,6 @@ def refine_on_host(problem: Problem, normals_in, options: Options, rounds: int, 
     parts = [np.flatnonzero(labels == k) for k in range(labels.max() + 1)] if rounds else []
     sizes = [network_size(problem.X_c[p[p < c]]) for p in parts]  # the curve vertices come first
     moves = [[largest_move(first.initial_vertices[p], V[p], size)] for p, size in zip(parts, sizes)]
-    fits = round_fits(problem, normals_in) if rounds else ()
     on = fitted_vertices(fits, problem.n)
     fitted = [bool(on[p[p >= c]].all()) for p in parts]
     counts, going = [0] * len(parts), list(range(len(parts)))
@@ -479,10 +480,11 @@ def with_rounds(model: Model, problem: Problem, normals_in, options: Options, ro
     ``rounds``) for the input normals ``normals_in (P,3)``, fixed, as a differentiable JAX map
     (``refine.Rounds``): the map is then smooth in the normals. ``model`` itself when none is
     taken."""
+    fits = round_fits(problem, normals_in)
     with shared_analyses():  # one analysis for every trial round's factor
         counts = refine_on_host(problem, normals_in, options, rounds,
-                                evaluate(model, normals_in, {}, problem))[-1]
+                                evaluate(model, normals_in, {}, problem), fits)[-1]
     if not any(counts):
         return model
     return replace(model, rounds=Rounds.of(problem.F, problem.pattern, problem.X_c, counts,
-                                           options.curvature, round_fits(problem, normals_in)))
+                                           options.curvature, fits))
