@@ -41,7 +41,9 @@ class SensorsToVertices:
     the reference data it equals the pipeline's surface; its derivative in the tangents is that
     of the surface with the metric held, the one an optimisation of sensor data can use without
     re-meshing. Hard constraints and ``energy="area"`` only (one factorisation serves ``N*`` and
-    the final solve, whose right-hand side is then a solve of the same matrix).
+    the final solve, whose right-hand side is then a solve of the same matrix). The surface is
+    the paper's one-shot one (``refine=0``, whatever ``options`` say): a refinement round's
+    metric moves with the surface, which this map holds fixed.
 
     Attributes: ``integration``, ``normals_map`` (the pipeline's
     :class:`~curvejax.pipeline.NormalsToVertices`), ``t0``, ``n0`` the measured data.
@@ -60,7 +62,7 @@ class SensorsToVertices:
         self.t0, self.n0 = jnp.asarray(sensors.tangents), jnp.asarray(sensors.normals)
         X0 = np.asarray(self.integration.positions(self.t0))
         net = sensors.network(X0)
-        self.normals_map, _ = normals_to_vertices(net, spacing, **options)
+        self.normals_map, _ = normals_to_vertices(net, spacing, **{**options, "refine": 0})
         disc = self.normals_map.discretization
         problem = Problem.of(disc)
         # V*'s interpolant (planar weights), as build_model made it; it is not in the model
