@@ -148,3 +148,19 @@ def band_with_close_nodes(gap=1e-8):
     near = P[0] + gap * (P[-1] - P[0]) / np.linalg.norm(P[-1] - P[0])
     return CurveNetwork(np.vstack([P, near]), np.vstack([N, N[:1]]),
                         [Curve(np.r_[np.arange(k), k], boundary=True), Curve([k, 0], boundary=True)])
+
+
+def gradient_against_central_differences(fn, n0, eps: float, seed: int = 0):
+    """For the loss ``sum(w * fn(n))`` with random weights ``w`` (the shape of ``fn(n0)``):
+    ``(g, w, gap)``, ``g`` its gradient at ``n0`` and ``gap`` the relative difference between
+    ``g . d`` and the central difference of step ``eps`` along a random direction ``d``."""
+    import jax
+    import jax.numpy as jnp
+
+    rng = np.random.default_rng(seed)
+    w = jnp.asarray(rng.standard_normal(np.shape(fn(n0))))
+    d = jnp.asarray(rng.standard_normal(np.shape(n0)))
+    loss = lambda n: jnp.sum(w * fn(n))  # noqa: E731
+    g = jax.jit(jax.grad(loss))(n0)
+    fd = float((loss(n0 + eps * d) - loss(n0 - eps * d)) / (2 * eps))
+    return g, w, abs(float(jnp.sum(g * d)) - fd) / abs(fd)

@@ -8,6 +8,7 @@ import pytest
 import curvejax
 from curvejax import algebraic, examples, metrics
 from curvejax.model import Problem, discretize, round_fits
+from helpers import gradient_against_central_differences
 
 
 def ellipsoid_distance(V, axes):
@@ -79,19 +80,9 @@ def test_the_default_is_several_times_closer_than_the_paper_surface(name):
 def test_fitted_map_matches_the_surface_and_central_differences():
     """``normals_to_vertices`` with the fitted field (a sphere: degree 2): value as ``surface()``,
     gradient (through the fit's coefficients and the metric) as central differences."""
-    import jax
-    import jax.numpy as jnp
-
     net, h = examples.sphere(spacing=0.1), 0.1
     s = curvejax.surface(net, spacing=h)
     fn, n0 = curvejax.normals_to_vertices(net, spacing=h)
     assert fn.model.rounds is not None and fn.model.rounds.fits and s.rounds[0] >= 1
     np.testing.assert_allclose(np.asarray(fn(n0)), s.vertices, rtol=0, atol=1e-11)
-    rng = np.random.default_rng(0)
-    w = jnp.asarray(rng.standard_normal(s.vertices.shape))
-    d = jnp.asarray(rng.standard_normal(n0.shape))
-    loss = lambda n: jnp.sum(w * fn(n))  # noqa: E731
-    g = jax.jit(jax.grad(loss))(n0)
-    eps = 1e-5
-    fd = (loss(n0 + eps * d) - loss(n0 - eps * d)) / (2 * eps)
-    assert abs(float(jnp.sum(g * d)) - float(fd)) <= 1e-6 * abs(float(fd))
+    assert gradient_against_central_differences(fn, n0, eps=1e-5)[2] <= 1e-6

@@ -11,6 +11,7 @@ from curvejax.geometry import vertex_normals
 from curvejax.options import ROUNDS
 from curvejax.refine import (FIRST_STEP, MIN_FRACTION, STEP_RATIO, largest_move, network_size,
                              may_go_on, normal_update, rounds_taken, taken)
+from helpers import gradient_against_central_differences
 
 
 def grid(k=6):
@@ -152,14 +153,9 @@ def test_refined_map_matches_the_surface_and_central_differences(lilium):
     fn, n0 = curvejax.normals_to_vertices(lilium, spacing=h, refine=5)
     assert fn.model.rounds is not None and fn.model.rounds.rounds == rounds_taken(s.refinement[0]) >= 1
     np.testing.assert_allclose(np.asarray(fn(n0)), s.vertices, rtol=0, atol=1e-11)
-    rng = np.random.default_rng(0)
-    w = jnp.asarray(rng.standard_normal(s.vertices.shape))
-    d = jnp.asarray(rng.standard_normal(n0.shape))
-    loss = lambda n: jnp.sum(w * fn(n))  # noqa: E731
-    g = jax.jit(jax.grad(loss))(n0)
-    eps = 3e-6  # the differences' truncation error: 5e-8 here, 3e-7 at 1e-5 (three rounds)
-    fd = (loss(n0 + eps * d) - loss(n0 - eps * d)) / (2 * eps)
-    assert abs(float(jnp.sum(g * d)) - float(fd)) <= 1e-6 * abs(float(fd))
+    # the differences' truncation error: 5e-8 at this step, 3e-7 at 1e-5 (three rounds)
+    g, w, gap = gradient_against_central_differences(fn, n0, eps=3e-6)
+    assert gap <= 1e-6
     one_shot, _ = curvejax.normals_to_vertices(lilium, spacing=h, refine=0)
     assert one_shot.model.rounds is None
     g0 = jax.grad(lambda n: jnp.sum(w * one_shot(n)))(n0)
