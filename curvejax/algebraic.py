@@ -104,6 +104,13 @@ def misfit(J, N, t) -> float:
     return float(np.degrees(np.sqrt(np.mean(np.arccos(np.clip(cos, -1.0, 1.0)) ** 2))))
 
 
+def frame(P: np.ndarray) -> tuple[np.ndarray, float]:
+    """``(origin (3,), scale)``: the centroid of the points ``P (s,3)`` and their RMS distance
+    from it, the frame a fit takes its points in (``(P - origin) / scale``)."""
+    origin = P.mean(0)
+    return origin, float(np.sqrt(np.mean(np.sum((P - origin) ** 2, 1))))
+
+
 @jax.tree_util.register_dataclass
 @dataclass(frozen=True)
 class PatchFits:
@@ -134,8 +141,7 @@ class PatchFits:
             samples[p, :len(b)] = b
             inner[p], inner[p, :len(i)] = i[0], i
             kept += range(p * k, p * k + len(i))
-            origin[p] = X_c[b].mean(0)
-            scale[p] = np.sqrt(np.mean(np.sum((X_c[b] - origin[p]) ** 2, 1)))
+            origin[p], scale[p] = frame(X_c[b])
         J = gradient_basis((X_c[samples] - origin[:, None]) / scale[:, None, None], exps)
         return cls(*map(jnp.asarray, (samples, weight, J, inner, origin, scale)), exps, tuple(kept))
 
@@ -156,8 +162,7 @@ def patch_fits(X_c: np.ndarray, N_c: np.ndarray, F: np.ndarray, face_patch: np.n
         samples, inner = at[at < c], at[(at >= c) & (vertex_patch[at] == q)]
         if len(inner) == 0 or len(samples) == 0:
             continue
-        origin = X_c[samples].mean(0)
-        scale = np.sqrt(np.mean(np.sum((X_c[samples] - origin) ** 2, 1)))
+        origin, scale = frame(X_c[samples])
         for degree in DEGREES:
             exps = exponents(degree)
             if len(samples) < SAMPLES_PER_COEFFICIENT * len(exps):
