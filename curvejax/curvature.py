@@ -45,7 +45,7 @@ from jax.custom_derivatives import SymbolicZero
 
 from .autodiff import linear_map
 from .geometry import cross, dot, norm, normalize, project_out, scale
-from .operators import LaplacianPattern, cotangent_laplacian, voronoi_areas
+from .operators import LaplacianPattern, cotangent_laplacian, opposite_edge_vectors, voronoi_areas
 from .options import CURVATURES, check_choice
 
 
@@ -64,8 +64,7 @@ def opposite_edges(V: jax.Array, F: jax.Array, A: jax.Array) -> jax.Array:
     """``E (m,3,3)``: the edge of each face ``F (m,3)`` opposite each corner, counter-clockwise,
     over twice the corner vertex's area ``A (n,)``: the part of formula (1) that depends on the
     positions ``V (n,3)`` alone, computed once when only the normals change."""
-    X = V[F]
-    return (X[:, [2, 0, 1]] - X[:, [1, 2, 0]]) * (0.5 / A[F])[..., None]
+    return opposite_edge_vectors(V[F]) * (0.5 / A[F])[..., None]
 
 
 @partial(jax.jit, static_argnames=("n",))

@@ -103,9 +103,18 @@ def _unique_inverse(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _corners(X, order, xp):
-    """``X (m,3,...)`` with its corners in ``order`` (``take``: faster than numpy's fancy
-    indexing, ``benchmarks/results/design_measurements.md``)."""
-    return xp.take(X, order, axis=1)
+    """``X (m,3,...)`` with its corners in the cyclic ``order`` (:data:`_NEXT`, :data:`_PREV`): in
+    numpy by ``take`` (faster than fancy indexing, ``benchmarks/results/design_measurements.md``),
+    in JAX by ``roll``, whose reverse pass is slices where a gather's is a scatter-add (which
+    made the reverse pass of the mixed-Voronoi areas six times their forward pass on the CPU)."""
+    if xp is np:
+        return np.take(X, order, axis=1)
+    return jnp.roll(X, -int(order[0]), axis=1)
+
+
+def opposite_edge_vectors(C, xp=jnp):
+    """``(m,3,d)``: each face's edge opposite each corner, counter-clockwise, from ``C (m,3,d)``."""
+    return _corners(C, _PREV, xp) - _corners(C, _NEXT, xp)
 
 
 def _dot(u, v, xp):
@@ -137,7 +146,7 @@ def _corner_areas(C, cot, xp):
     ``(|e_ij|^2 cot_k + |e_ik|^2 cot_j) / 8``; on an obtuse face the obtuse corner gets half
     the face's area and the others a quarter each. ``cot (m,3)``: ``cotangents(C)``.
     """
-    e = _corners(C, _PREV, xp) - _corners(C, _NEXT, xp)  # edge opposite each corner
+    e = opposite_edge_vectors(C, xp)
     sq = _dot(e, e, xp)
     dot = -_dot(_corners(e, _NEXT, xp), _corners(e, _PREV, xp), xp)
     area = 0.5 * xp.sqrt(xp.maximum(sq[:, 1] * sq[:, 2] - dot[:, 0] ** 2, 0.0))
