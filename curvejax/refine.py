@@ -42,13 +42,13 @@ from dataclasses import dataclass, field
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.experimental import sparse as jsparse
 
-from .algebraic import PatchFits, fitted_normals
+from .algebraic import PatchFits, fitted_normals, fitted_vertices
 from .curvature import mean_curvature_vectors_on, opposite_edges, targets_from_hvec
 from .errors import SolveError
 from .geometry import dot, normalize, vertex_normals, vertex_normals_jax
 from .operators import _laplacian_values, voronoi_areas
+from .sparse import symmetric_product
 
 #: The first round is taken only if its step (largest vertex move) is at least this fraction of
 #: the network's size (:func:`network_size`): between the first steps of the analytic networks,
@@ -122,7 +122,10 @@ def largest_move(V: np.ndarray, X: np.ndarray, size: float) -> float:
 
 class MetricSolves:
     """``(L_s values (nnz,), M (n,), b (u,d)) -> (L_s M^-1 L_s)_ff^-1 b`` on the host, ``f`` the
-    vertices after the first ``c``: a factor per matrix, the last few kept."""
+    vertices after the first ``c``: a factor per matrix, the last few kept. The factors are
+    made for many solves (``solvers.direct``: faster back-substitution, and the analysis of
+    the paper's own final system, which has their pattern, serves them: a new matrix costs a
+    numeric factorisation only)."""
 
     KEEP = 4
 
@@ -139,7 +142,7 @@ class MetricSolves:
             self._factors.move_to_end(key)
             return self._factors[key]
         Q = biharmonic_matrix(self.pattern.csr(values), M)
-        factor = self._factors[key] = min_quad_with_fixed(Q, self.c, Direct()).system.factor
+        factor = self._factors[key] = min_quad_with_fixed(Q, self.c, Direct(), many_solves=True).system.factor
         if len(self._factors) > self.KEEP:
             self._factors.popitem(last=False)
         return factor
@@ -159,8 +162,9 @@ class Rounds:
     of the Laplacian's pattern (``operators.LaplacianPattern``), the open-boundary vertices
     ``rim (n,)``, the curve positions ``X_c (c,3)``, the rounds ``count (n,)`` that each
     vertex's component takes, the patches whose ``N*`` is fitted (``algebraic.PatchFits``);
-    static: the host solves, the most rounds any component takes and formula (1)'s
-    ``curvature``. Hard constraints and the area energy (the defaults) only."""
+    static: the host solves, the most rounds any component takes, formula (1)'s ``curvature``
+    and whether any free vertex's ``N*`` is propagated (else every one is fitted, and a round
+    makes one solve, not two). Hard constraints and the area energy (the defaults) only."""
 
     F: jax.Array
     slot: jax.Array
@@ -172,6 +176,7 @@ class Rounds:
     solves: MetricSolves = field(metadata=dict(static=True))
     rounds: int = field(metadata=dict(static=True))
     curvature: str = field(metadata=dict(static=True))
+    propagate: bool = field(default=True, metadata=dict(static=True))
 
     @classmethod
     def of(cls, F, pattern, X_c, counts, curvature: str, fits: tuple[PatchFits, ...] = ()) -> "Rounds":
@@ -180,11 +185,13 @@ class Rounds:
         counts = np.asarray(counts, np.int64)
         if counts.max(initial=0) < 1:
             raise ValueError(f"Rounds needs at least one round, got {counts.tolist()}")
+        c = len(X_c)
+        propagate = not fitted_vertices(fits, pattern.n)[c:].all()
         return cls(jnp.asarray(F), jnp.asarray(pattern.slot),
                    jnp.asarray(np.stack([pattern.rows, pattern.cols], 1)),
                    jnp.asarray(pattern.open_boundary()), jnp.asarray(X_c),
                    jnp.asarray(counts[pattern.components]), tuple(fits),
-                   MetricSolves(pattern, len(X_c)), int(counts.max()), curvature)
+                   MetricSolves(pattern, c), int(counts.max()), curvature, propagate)
 
 
 def refined(r: Rounds, V: jax.Array, N_c: jax.Array, N: jax.Array, h: jax.Array):
@@ -210,10 +217,12 @@ def refine_round(r: Rounds, V: jax.Array, N_c: jax.Array):
     C = V[r.F]
     values = _laplacian_values(C, r.slot, r.index.shape[0])
     M = voronoi_areas(C, r.F, n)
-    L = jsparse.BCOO((values, r.index), shape=(n, n), indices_sorted=True, unique_indices=True)
 
-    def Q(X):  # L_s M^-1 L_s X for X (n,d)
-        return L @ (L @ X / M[:, None])
+    def L(X):  # L_s X for X (n,d)
+        return symmetric_product(values, r.index[:, 0], r.index[:, 1], X)
+
+    def Q(X):  # L_s M^-1 L_s X
+        return L(L(X) / M[:, None])
 
     def free(Y):
         return jnp.concatenate([jnp.zeros((c, Y.shape[1]), Y.dtype), Y])
@@ -229,10 +238,11 @@ def refine_round(r: Rounds, V: jax.Array, N_c: jax.Array):
     def known(X_c):
         return jnp.concatenate([X_c, jnp.zeros((n - c, X_c.shape[1]), X_c.dtype)])
 
-    N = fitted_normals(r.fits, V, N_c, normalize(jnp.concatenate([N_c, solve(-Q(known(N_c))[c:])])))
+    N_f = solve(-Q(known(N_c))[c:]) if r.propagate else jnp.ones((n - c, 3), V.dtype)  # all refitted
+    N = fitted_normals(r.fits, V, N_c, normalize(jnp.concatenate([N_c, N_f])))
     hvec = mean_curvature_vectors_on(opposite_edges(V, r.F, M), N, r.F, n)
     H = targets_from_hvec(hvec, N, r.curvature, r.rim)
-    X = jnp.concatenate([r.X_c, solve(-Q(known(r.X_c))[c:] - (L @ H)[c:])])
+    X = jnp.concatenate([r.X_c, solve(-Q(known(r.X_c))[c:] - L(H)[c:])])
     nv = vertex_normals_jax(V, r.F)
     return V + dot(X - V, nv)[:, None] * nv, N, dot(H, N)
 

@@ -6,6 +6,7 @@ stage) so that the solvers, which need them too, import no stage of the method.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 
 import jax
 import jax.numpy as jnp
@@ -43,6 +44,42 @@ class SparseMap:
 
     def __matmul__(self, x: jax.Array) -> jax.Array:
         return linear_map(lambda v: self.M @ v, lambda w: self.MT @ w, x, self.M.shape[0])
+
+
+def symmetric_product(values: jax.Array, rows: jax.Array, cols: jax.Array, X: jax.Array) -> jax.Array:
+    """``A X (n,d)`` for the symmetric ``A (n,n)`` whose entries ``values (nnz,)`` sit at ``rows
+    (nnz,)`` (sorted) and ``cols (nnz,)``, ``X (n,d)``; differentiable in ``values`` and ``X``
+    with derivatives that gather only: ``d values = sum_d (W[rows] * X[cols])`` and ``dX = A W``
+    (``A`` symmetric), where JAX's own rules for a sparse product with varying entries
+    transpose to scatters, which made most of the reverse pass of a refinement round
+    (``refine.py``) on the CPU."""
+    return _symmetric_product(values, rows, cols, X)
+
+
+@partial(jax.custom_jvp)
+def _symmetric_product(values, rows, cols, X):
+    terms = values[:, None] * X[cols]
+    return jax.ops.segment_sum(terms, rows, num_segments=X.shape[0], indices_are_sorted=True)
+
+
+@partial(_symmetric_product.defjvp, symbolic_zeros=True)
+def _symmetric_product_jvp(primals, tangents):
+    values, rows, cols, X = primals
+    d_values, _, _, d_X = tangents
+    out = _symmetric_product(values, rows, cols, X)
+    d_out = jnp.zeros_like(out)
+    if not isinstance(d_values, jax.custom_derivatives.SymbolicZero):
+        # column by column: the transpose is then products and sums, where the product with
+        # d_values broadcast would transpose to a reduction over the length-d axis (slow on
+        # the CPU, autodiff.py)
+        Xc = X[cols]
+        d_out = d_out + jnp.stack([jax.ops.segment_sum(d_values * Xc[:, k], rows, num_segments=X.shape[0],
+                                                       indices_are_sorted=True)
+                                   for k in range(X.shape[1])], 1)
+    if not isinstance(d_X, jax.custom_derivatives.SymbolicZero):
+        product = lambda W: _symmetric_product(values, rows, cols, W)  # noqa: E731
+        d_out = d_out + linear_map(product, product, d_X, X.shape[0])
+    return out, d_out
 
 
 def from_scipy(A: sp.spmatrix) -> jsparse.BCSR:
