@@ -25,6 +25,7 @@ from __future__ import annotations
 import inspect
 import time
 
+import jax
 import numpy as np
 from tqdm import tqdm
 
@@ -131,8 +132,13 @@ def run(quick: bool, out):
     objectives = ("residual", "normals") if quick else OBJECTIVES
     steps = 15 if quick else INFER_STEPS
     names = ("sphere", "spot", "lilium") if quick else ANALYTIC + examples.REAL_SHAPES
-    rows = [r for name, (net, d) in tqdm(with_truth(names).items(), desc="nonormals")
-            for r in network_rows(name, net, d, objectives, steps)]
+    rows = []
+    for name, (net, d) in tqdm(with_truth(names).items(), desc="nonormals"):
+        rows += network_rows(name, net, d, objectives, steps)
+        # Every network's programs are compiled for its sizes and not used again; kept, their
+        # code's memory maps (about 2000 per objective) reached the kernel's limit of 65530 at
+        # the eighth network, where LLVM failed with "Cannot allocate memory".
+        jax.clear_caches()
     write_csv(out / "nonormals.csv", rows)
     (out / "nonormals.md").write_text(markdown(rows))
     figure(rows, out / "nonormals.png")
