@@ -11,7 +11,9 @@ steadier of the two, which the README quotes). Cases:
 
 - ``gradient``: ``jax.value_and_grad`` of ``sum(w * fn(n))`` with respect to the normals
   against one evaluation of that sum, a forward re-solve ``fn(n)`` (input normals -> vertices:
-  two solves and formula (1)) and a dot product; and ``value_and_grad`` of the calibration loss
+  two solves and formula (1)) and a dot product, each call with other normals than the call
+  before, as in an optimisation (:data:`NORMAL_SETS` sets in turn, more than the refinement
+  rounds keep factors for: a round's metric, and so its factor, is new for new normals); and ``value_and_grad`` of the calibration loss
   with respect to the tangent rotations (``calibrate.Fit.loss``: rotation, re-solve,
   point-to-triangle fit to 2000 targets) against one evaluation of that loss. The target is at
   most 2x. The forward re-solve alone is timed too, and for the direct solver the host solves
@@ -29,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import itertools
 import time
 
 import jax
@@ -39,9 +42,13 @@ import curvejax
 from curvejax import examples
 from curvejax.calibrate import Fit
 from curvejax.model import vertices_from_normals
+from curvejax.refine import MetricSolves
 from curvejax.solvers.direct import host_calls
 
 BATCH = 16
+#: How many sets of normals (and of calibration rotations) the calls take in turn: one more
+#: than a round keeps factors for (``refine.MetricSolves.KEEP``), so that none is reused.
+NORMAL_SETS = MetricSolves.KEEP + 1
 
 
 def round_times(calls: dict, repeat: int) -> dict:
@@ -86,26 +93,31 @@ def bench(quick: bool = False, repeat: int = 20) -> list[dict]:
         fn, n0 = curvejax.normals_to_vertices(net, solver=solver)
         n = len(fn.model.V_star)
         model = fn.model
-        noisy = jnp.asarray(examples.perturb_normals(net, 15.0, seed=0).normals)
+        sets = [jnp.asarray(examples.perturb_normals(net, 15.0, seed=k).normals) for k in range(NORMAL_SETS)]
+        noisy = sets[0]
         targets = np.asarray(fn(n0))[rng.choice(n, 2000)] + 0.01 * rng.standard_normal((2000, 3))
         fit = Fit.of(fn, noisy, targets)  # the calibration loss, near the surface
-        theta = jnp.zeros((len(net.points), 2))
+        thetas = [jnp.asarray(np.radians(1.0) * rng.standard_normal((len(net.points), 2)))
+                  for _ in range(NORMAL_SETS)]
+        normals, rotations = itertools.cycle(sets), itertools.cycle(thetas)
         w = jnp.asarray(rng.standard_normal((n, 3)))
         # Models and data enter as arguments, as in calibrate_normals: closed over, they would
         # be baked into the program as constants (slow to compile, not what the library does).
         loss, grad_fit = jax.jit(Fit.loss), jax.jit(jax.value_and_grad(Fit.loss, argnums=1))
         weighted_sum, grad_sum = jax.jit(_weighted_sum), jax.jit(jax.value_and_grad(_weighted_sum, argnums=1))
         # each ratio's two calls next to each other in a round
-        t = round_times(dict(forward=lambda: vertices_from_normals(model, noisy),
-                             sum=lambda: weighted_sum(model, noisy, w), grad_sum=lambda: grad_sum(model, noisy, w),
-                             loss=lambda: loss(fit, theta), grad_fit=lambda: grad_fit(fit, theta)), repeat)
+        t = round_times(dict(forward=lambda: vertices_from_normals(model, next(normals)),
+                             sum=lambda: weighted_sum(model, next(normals), w),
+                             grad_sum=lambda: grad_sum(model, next(normals), w),
+                             loss=lambda: loss(fit, next(rotations)),
+                             grad_fit=lambda: grad_fit(fit, next(rotations))), repeat)
         base = dict(case=name, solver=solver, n_vertices=n)
         (ratio_sum, paired_sum), (ratio_fit, paired_fit) = ratios(t, "grad_sum", "sum"), ratios(t, "grad_fit", "loss")
         solves = {}
         if solver == "direct":
             solves = dict(solves_forward=host_calls(vertices_from_normals, model, noisy),
                           solves_grad_sum=host_calls(grad_sum, model, noisy, w),
-                          solves_grad_fit=host_calls(grad_fit, fit, theta))
+                          solves_grad_fit=host_calls(grad_fit, fit, thetas[0]))
         rows.append(dict(base, bench="gradient", forward_s=t["forward"].min(), sum_s=t["sum"].min(),
                          loss_s=t["loss"].min(), grad_sum_s=t["grad_sum"].min(), grad_fit_s=t["grad_fit"].min(),
                          ratio_sum=ratio_sum, ratio_fit=ratio_fit, paired_sum=paired_sum, paired_fit=paired_fit,
