@@ -38,6 +38,7 @@ from tqdm import tqdm
 import curvejax
 from curvejax import examples
 from curvejax.model import Problem, build_model, discretize, vertices_from_normals
+from curvejax.refine import MetricSolves
 
 # the experiments' rule for default output folders (a quick run never replaces committed results)
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "experiments"))
@@ -77,7 +78,8 @@ def bench_one(shape: str, target: int, runs: int) -> dict:
     curvejax.surface(net, laplacian="planar")
     b = np.asarray(s.constrained)
     fn, n0 = curvejax.normals_to_vertices(net)
-    n1, n2 = (jnp.asarray(examples.perturb_normals(net, 5.0, seed=k).normals) for k in (1, 2))
+    # more sets than a refinement round keeps factors for: each re-solve meets a new metric
+    sets = [jnp.asarray(examples.perturb_normals(net, 5.0, seed=k).normals) for k in range(1, MetricSolves.KEEP + 2)]
     fn(n0).block_until_ready()
     # the model as an argument, as fn passes it: closed over, XLA would fold it as constants
     grad = jax.jit(jax.grad(lambda n, model: jnp.sum(vertices_from_normals(model, n)[:, 2] ** 2)))
@@ -91,7 +93,7 @@ def bench_one(shape: str, target: int, runs: int) -> dict:
         "resolve": lambda: fn(next(normals)),
         "gradient": lambda: grad(next(normals), fn.model),
     }
-    normals = itertools.cycle([n1, n2])
+    normals = itertools.cycle(sets)
     # Each job in turn, so that the machine's drift over time (here up to 30%) moves the
     # numerator and denominator of every ratio alike; re-solves and gradients BURST times back
     # to back with other normals each time, as in an optimisation loop.
