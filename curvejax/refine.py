@@ -210,8 +210,9 @@ def refined(r: Rounds, V: jax.Array, N_c: jax.Array, N: jax.Array, h: jax.Array)
 
 def refine_round(r: Rounds, V: jax.Array, N_c: jax.Array):
     """One round from the surface ``V (n,3)``, differentiable in ``V`` and ``N_c (c,3)``: the
-    metric of ``V``, ``N*`` propagated with it (fitted on ``r.fits``' patches), formula (1) on ``V`` and ``N*``, the solve of
-    (3) with energy (2) (area weights: ``L_s M^-1 L_s V_f = -L_s M^-1 L_s V_c - L_s H``), and
+    metric of ``V``, ``N*`` propagated with it (fitted on ``r.fits``' patches; not propagated
+    where they hold every free vertex), formula (1) on ``V`` and ``N*``, the solve of (3) with
+    energy (2) (area weights: ``L_s M^-1 L_s V_f = -L_s M^-1 L_s V_c - L_s H``), and
     the normal part of the update: ``(V', N* (n,3), h (n,))``, ``h = H . N*``."""
     n, c = V.shape[0], r.X_c.shape[0]
     C = V[r.F]
@@ -238,7 +239,8 @@ def refine_round(r: Rounds, V: jax.Array, N_c: jax.Array):
     def known(X_c):
         return jnp.concatenate([X_c, jnp.zeros((n - c, X_c.shape[1]), X_c.dtype)])
 
-    N_f = solve(-Q(known(N_c))[c:]) if r.propagate else jnp.ones((n - c, 3), V.dtype)  # all refitted
+    # a placeholder where every free vertex's N* is a fit's (replaced below, whatever it is)
+    N_f = solve(-Q(known(N_c))[c:]) if r.propagate else jnp.ones((n - c, 3), V.dtype)
     N = fitted_normals(r.fits, V, N_c, normalize(jnp.concatenate([N_c, N_f])))
     hvec = mean_curvature_vectors_on(opposite_edges(V, r.F, M), N, r.F, n)
     H = targets_from_hvec(hvec, N, r.curvature, r.rim)

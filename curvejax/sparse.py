@@ -1,5 +1,6 @@
-"""Sparse matrices between SciPy and JAX: the converters, and :class:`SparseMap`, a constant
-sparse matrix as a linear map with its transpose stored. Apart from the operators (a domain
+"""Sparse matrices between SciPy and JAX: the converters, :class:`SparseMap`, a constant
+sparse matrix as a linear map with its transpose stored, and :func:`symmetric_product`, a
+symmetric one whose entries vary (a refinement round's own Laplacian). Apart from the operators (a domain
 stage) so that the solvers, which need them too, import no stage of the method.
 """
 
@@ -51,12 +52,12 @@ def symmetric_product(values: jax.Array, rows: jax.Array, cols: jax.Array, X: ja
     (nnz,)`` (sorted) and ``cols (nnz,)``, ``X (n,d)``; differentiable in ``values`` and ``X``
     with derivatives that gather only: ``d values = sum_d (W[rows] * X[cols])`` and ``dX = A W``
     (``A`` symmetric), where JAX's own rules for a sparse product with varying entries
-    transpose to scatters, which made most of the reverse pass of a refinement round
-    (``refine.py``) on the CPU."""
+    transpose to scatters, over twice the time on the CPU
+    (``benchmarks/results/design_measurements.md``)."""
     return _symmetric_product(values, rows, cols, X)
 
 
-@partial(jax.custom_jvp)
+@jax.custom_jvp
 def _symmetric_product(values, rows, cols, X):
     terms = values[:, None] * X[cols]
     return jax.ops.segment_sum(terms, rows, num_segments=X.shape[0], indices_are_sorted=True)

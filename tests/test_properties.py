@@ -263,6 +263,7 @@ def test_components_take_their_own_refinement_rounds(lilium, lilium_surfaces):
     assert_surfaced_as_each_alone(both, alone, h)
     fn, n0 = curvejax.normals_to_vertices(net, spacing=h)
     assert fn.model.rounds.rounds == counts[1]
+    assert fn.model.rounds.propagate  # the petal's N* is propagated, the sphere's fitted
     np.testing.assert_allclose(np.asarray(fn(n0)), both.vertices, rtol=0, atol=1e-11)
 
 

@@ -1,0 +1,43 @@
+"""``sparse.symmetric_product``: a symmetric sparse matrix with varying entries times a dense
+array, against SciPy's product and JAX's own sparse product's derivatives."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import scipy.sparse as sp
+from jax.experimental import sparse as jsparse
+
+from curvejax.sparse import symmetric_product
+
+
+def _matrix(n=40, seed=1):
+    A = sp.random(n, n, 0.15, random_state=seed)
+    A = (A + A.T + sp.eye(n)).tocsr()
+    A.sort_indices()
+    return A, np.repeat(np.arange(n), np.diff(A.indptr)), A.indices
+
+
+def test_symmetric_product_and_its_derivatives_match_scipy_and_bcoo():
+    A, rows, cols = _matrix()
+    n = A.shape[0]
+    rng = np.random.default_rng(0)
+    X, W = rng.standard_normal((n, 3)), rng.standard_normal((n, 3))
+    values = jnp.asarray(A.data)
+    np.testing.assert_allclose(np.asarray(symmetric_product(values, rows, cols, jnp.asarray(X))), A @ X,
+                               rtol=0, atol=1e-13)
+
+    def ours(v, X):
+        return jnp.sum(W * jnp.sin(symmetric_product(v, rows, cols, symmetric_product(v, rows, cols, X))))
+
+    def bcoo(v, X):
+        L = jsparse.BCOO((v, jnp.stack([jnp.asarray(rows), jnp.asarray(cols)], 1)), shape=(n, n))
+        return jnp.sum(W * jnp.sin(L @ (L @ X)))
+
+    args = (values, jnp.asarray(X))
+    for a, b in zip(jax.grad(ours, (0, 1))(*args), jax.grad(bcoo, (0, 1))(*args)):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=0, atol=1e-12)
+    tangents = (values * 0.3, jnp.asarray(rng.standard_normal((n, 3))))
+    np.testing.assert_allclose(jax.jvp(ours, args, tangents)[1], jax.jvp(bcoo, args, tangents)[1], rtol=1e-12)
+    # second order (forward over reverse), as the sensitivities take it
+    np.testing.assert_allclose(np.asarray(jax.hessian(ours, 1)(*args)), np.asarray(jax.hessian(bcoo, 1)(*args)),
+                               rtol=0, atol=1e-11)
