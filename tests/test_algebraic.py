@@ -2,12 +2,14 @@
 plane, a sphere and a torus, refused on noisy normals, and the default surface's accuracy and
 gradients with it."""
 
+import jax
 import numpy as np
 import pytest
 
 import curvejax
 from curvejax import algebraic, examples, metrics
-from curvejax.model import Problem, discretize, round_fits
+from curvejax.model import Problem, discretize, round_fits, vertices_from_normals
+from curvejax.solvers.direct import host_calls
 from helpers import gradient_against_central_differences
 
 
@@ -88,16 +90,10 @@ def test_fitted_map_matches_the_surface_and_central_differences():
     assert gradient_against_central_differences(fn, n0, eps=1e-5)[2] <= 1e-6
 
 
-
 def test_a_fully_fitted_round_makes_no_propagation_solve():
     """Where every free vertex's ``N*`` is a fit's (the sphere), a round propagates none: the
     map makes the paper's two host solves and the round's final one (a sphere beside a petal,
     whose patches are not fitted, propagates: ``test_properties``)."""
-    import jax
-
-    from curvejax.model import vertices_from_normals
-    from curvejax.solvers.direct import host_calls
-
     fn, n0 = curvejax.normals_to_vertices(examples.sphere(spacing=0.1), spacing=0.1)
     assert fn.model.rounds is not None and not fn.model.rounds.propagate
     assert host_calls(jax.jit(vertices_from_normals), fn.model, n0) == 3
