@@ -14,8 +14,9 @@ steadier of the two, which the README quotes). Cases:
   two solves and formula (1)) and a dot product, each call with other normals than the call
   before, as in an optimisation (:data:`NORMAL_SETS` sets in turn, more than the refinement
   rounds keep factors for: a round's metric, and so its factor, is new for new normals); and
-  ``value_and_grad`` of the calibration loss with respect to the tangent rotations (``calibrate.Fit.loss``: rotation, re-solve,
-  point-to-triangle fit to 2000 targets) against one evaluation of that loss. The target is at
+  ``value_and_grad`` of the calibration loss with respect to the tangent rotations
+  (``calibrate.Fit.loss``: rotation, re-solve, point-to-triangle fit to 2000 targets) against
+  one evaluation of that loss. The target is at
   most 2x. The forward re-solve alone is timed too, and for the direct solver the host solves
   in each compiled program are counted (``direct.host_calls``): a gradient has the two of the
   re-solve and one transposed solve for each.
