@@ -59,6 +59,7 @@ LAPLACIAN_HELP = {
 CURVATURE_HELP = {
     "signed": "h = hvec . N*, keeps the sign in concave and saddle regions",
     "norm": "h = |hvec|, the paper's choice",
+    "vector": "the target is hvec itself, its tangential part kept (what the refinement rounds take)",
 }
 ENERGY_HELP = {
     "area": "energy (2) weighted by the vertex areas (one factorisation fewer)",

@@ -17,7 +17,12 @@ therefore define
 and the energy (2) reads ``sum_v A_v |Delta v + h(v) n*(v)|^2`` with the scalar ``h``:
 
 - ``curvature="signed"``: ``h = hvec . n*`` (keeps the sign in concave and saddle regions);
-- ``curvature="norm"``:   ``h = |hvec|``, the paper's choice.
+- ``curvature="norm"``:   ``h = |hvec|``, the paper's choice;
+- ``curvature="vector"``: the target is ``hvec`` itself at every vertex, as on the open boundary
+  below (``h = hvec . n*`` is still the scalar reported). Its tangential part is what makes a
+  smooth surface with its own normals a fixed point of a refinement round (``refine.py``): the
+  cotangent Laplacian of an irregularly sampled surface is not normal to it, and a target
+  ``h n*`` asks it to be, so the solve moves the vertices off the surface to make it so.
 
 With exact normals on an exact sphere the residual ``Delta v + h n*`` then vanishes up to the
 discretisation error, so the sphere is (to that error) a minimiser; ``tests/test_curvature.py``
@@ -90,19 +95,27 @@ def _corner_sum(E: jax.Array, M: jax.Array, F: jax.Array, n: int) -> jax.Array:
 def targets_from_hvec(hvec: jax.Array, N: jax.Array, curvature: str, rim: jax.Array) -> jax.Array:
     """``H (n,3)``, the mean curvature vectors energy (2) aims for, from formula (1)'s ``hvec
     (n,3)`` and unit normals ``N (n,3)``: ``h n*`` with the scalar ``h`` of ``curvature``, and
-    ``hvec`` itself on the open-boundary vertices ``rim (n,)``."""
-    return _targets_from_h(hvec, scalar_curvature(hvec, N, curvature), N, rim)
+    ``hvec`` itself on the open-boundary vertices ``rim (n,)`` (everywhere for ``"vector"``)."""
+    return _targets_from_h(hvec, scalar_curvature(hvec, N, curvature), N, _vector_rows(rim, curvature))
+
+
+def _vector_rows(rim, curvature):
+    """``(n,)``: the vertices whose target is ``hvec`` itself: the open boundary ``rim``, or
+    every vertex for ``curvature="vector"``."""
+    return jnp.ones_like(rim) if curvature == "vector" else rim
 
 
 def _targets_from_h(hvec, h, N, rim):
-    """``H (n,3)`` from ``hvec (n,3)`` and its scalar ``h (n,)`` already taken."""
+    """``H (n,3)`` from ``hvec (n,3)`` and its scalar ``h (n,)`` already taken, ``hvec`` itself
+    on the vertices ``rim (n,)``."""
     return jnp.where(rim[:, None], hvec, scale(h, N))
 
 
 def scalar_curvature(hvec: jax.Array, N: jax.Array, curvature: str) -> jax.Array:
-    """``h (n,)`` from ``hvec (n,3)`` and normals ``N (n,3)``: signed ``hvec . n`` or ``|hvec|``."""
+    """``h (n,)`` from ``hvec (n,3)`` and normals ``N (n,3)``: ``|hvec|`` for ``"norm"``, else
+    the signed ``hvec . n``."""
     check_choice("curvature", curvature, CURVATURES)
-    return dot(hvec, N) if curvature == "signed" else norm(hvec)
+    return norm(hvec) if curvature == "norm" else dot(hvec, N)
 
 
 @partial(jax.custom_jvp, nondiff_argnums=(4,))
@@ -124,7 +137,7 @@ def _targets_and_intermediates(E, N, F, rim, curvature):
     M = scale(inv, s)
     hvec = _corner_sum(E, M, F, N.shape[0])
     h = scalar_curvature(hvec, N, curvature)
-    return inv, M, hvec, h, _targets_from_h(hvec, h, N, rim)
+    return inv, M, hvec, h, _targets_from_h(hvec, h, N, _vector_rows(rim, curvature))
 
 
 def _targets_from_normals_jvp(curvature, primals, tangents):
@@ -135,8 +148,9 @@ def _targets_from_normals_jvp(curvature, primals, tangents):
     dN = tangents[1]
     if isinstance(dN, SymbolicZero):
         dN = jnp.zeros_like(N)
-    n, signed = N.shape[0], curvature == "signed"
+    n, signed = N.shape[0], curvature != "norm"
     inv, M, hvec, h, H = _targets_and_intermediates(E, N, F, rim, curvature)
+    rim = _vector_rows(rim, curvature)
     inner = ~rim[:, None]
     safe_h = jnp.where(h > 0, h, 1.0)
 

@@ -45,7 +45,7 @@ from .network import CurveNetwork
 from .operators import LaplacianPattern, cotangents, laplacian_and_areas, voronoi_areas
 from .options import HOST_BASELINES, Options
 from .propagate import biharmonic_matrix, propagate, propagate_normals
-from .refine import Rounds, largest_move, may_go_on, network_size, normal_update, refined, taken
+from .refine import ROUND_CURVATURE, Rounds, largest_move, may_go_on, network_size, normal_update, refined, taken
 from .resample import Resampling, resample, round_up
 from .solvers import (SolvedProduct, min_quad_with_fixed, raised_as_solve_error, shared_analyses,
                       solver_of)
@@ -256,8 +256,9 @@ def build_model(problem: Problem, options: Options = Options(), many_solves: boo
     which makes faster back-substitution worth a costlier factorisation (``solvers.direct``).
     ``initial (n,3)``: the surface to take the metric, ``N*`` and formula (1) from instead of
     the biharmonic ``V*`` (a refinement round, ``refine.py``; method ``"ours"`` with
-    ``laplacian="initial"``, which the caller checks); ``fits`` the patches whose ``N*`` is then
-    a fitted gradient's (``algebraic.patch_fits``).
+    ``laplacian="initial"``, which the caller checks), whose target is then formula (1)'s vector
+    whatever ``options.curvature`` (``refine.ROUND_CURVATURE``); ``fits`` the patches whose
+    ``N*`` is then a fitted gradient's (``algebraic.patch_fits``).
     """
     require_x64()
     method, energy, soft_weight = options.method, options.energy, options.soft_weight
@@ -321,7 +322,8 @@ def build_model(problem: Problem, options: Options = Options(), many_solves: boo
     es = energy_system(same or fixed(soft_matrix(Q, w), k, factors), G, problem.X_c, w)
     clock("factorize")
     model = Model(SparseMap.of(problem.S), X_c, V_star, A_star, opposite_edges(V_star, F, A_star),
-                  jnp.asarray(pattern.open_boundary()), F, interpolant2, es, options.curvature, method,
+                  jnp.asarray(pattern.open_boundary()), F, interpolant2, es,
+                  options.curvature if initial is None else ROUND_CURVATURE, method,
                   fits=fits)
     return model, timings
 
@@ -486,5 +488,4 @@ def with_rounds(model: Model, problem: Problem, normals_in, options: Options, ro
                                 evaluate(model, normals_in, {}, problem), fits)[-1]
     if not any(counts):
         return model
-    return replace(model, rounds=Rounds.of(problem.F, problem.pattern, problem.X_c, counts,
-                                           options.curvature, fits))
+    return replace(model, rounds=Rounds.of(problem.F, problem.pattern, problem.X_c, counts, fits))

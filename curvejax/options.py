@@ -33,8 +33,10 @@ METHODS = ("ours",) + BASELINES + PEERS
 #: Where energy (2)'s cotangent weights come from: ``V*``, or the per-patch planar
 #: triangulations (the paper's).
 LAPLACIANS = ("initial", "planar")
-#: The scalar ``h`` of formula (1): ``hvec . n*`` (signed) or ``|hvec|`` (the paper's).
-CURVATURES = ("signed", "norm")
+#: Energy (2)'s target from formula (1): ``h n*`` with the scalar ``h = hvec . n*`` (signed) or
+#: ``|hvec|`` (the paper's), or formula (1)'s vector ``hvec`` itself, its tangential part kept
+#: (``vector``, what the refinement rounds take: ``refine.ROUND_CURVATURE``).
+CURVATURES = ("signed", "norm", "vector")
 #: The weighting of energy (2) (``energy.py``).
 ENERGIES = ("area", "uniform")
 #: The refinement rounds allowed by default (``surface(refine=None)``, ``refine.py``); the

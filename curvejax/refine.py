@@ -4,7 +4,8 @@ weights as the method's weakness; ``V*`` inherits them).
 
 A round is the paper's whole continuous stage (Section 3.4) with ``V*`` replaced by the current
 surface ``V``: cotangent weights and areas of ``V``, ``N*`` propagated with them, formula (1) on
-``V`` and ``N*``, then the constrained solve (3). Two measured facts shape it
+``V`` and ``N*``, then the constrained solve (3). Its target is formula (1)'s vector, not
+``h n*`` (:data:`ROUND_CURVATURE`). Two measured facts shape it
 (``experiments/refinement.py``):
 
 - The round's map moves vertices along the surface as well as across it, and repeated rounds
@@ -19,11 +20,10 @@ surface ``V``: cotangent weights and areas of ``V``, ``N*`` propagated with them
   spacing shrinks, and one relative to the paper's own step from ``V*`` barely separates
   them, since a far-off ``V*`` makes that step large too). The first round
   is therefore taken only if it moves the surface by at least :data:`FIRST_STEP` of the
-  network's size (and no more than the paper's solve moved ``V*``), and later ones while the
-  steps shrink steadily, not abruptly: each at least :data:`STEP_RATIO` times the one before
-  and no larger, and at least :data:`MIN_FRACTION` of the paper's step (:func:`taken`). The
-  first refused round stops them, keeping the previous surface; so does a round after which no
-  later one could be taken (:func:`may_go_on`), without trying one.
+  network's size, and later ones while the steps shrink: each no larger than the one before
+  and at least :data:`MIN_FRACTION` of the paper's step (:func:`taken`). The first refused
+  round stops them, keeping the previous surface; so does a round after which no later one
+  could be taken (:func:`may_go_on`), without trying one.
 
 Where a polynomial fits a patch's boundary normals (``algebraic.py``), a round's ``N*`` there is
 its gradient; where every free vertex's is, the first round is taken whatever its step, since
@@ -55,25 +55,30 @@ from .sparse import symmetric_product
 #: where rounds do not help, and of the real shapes, where they do (``experiments/refinement.py``,
 #: ``paper_figs/refinement.md``).
 FIRST_STEP = 0.006
-#: A later round whose step is below this fraction of the step before it is not taken: the
-#: iteration was already at its fixed point to the method's accuracy.
-STEP_RATIO = 0.2
-#: Nor a later round whose step is below this fraction of the paper's own (``V*`` to the solve).
+#: A later round whose step is below this fraction of the paper's own (``V*`` to the solve) is
+#: not taken: the iteration was already at its fixed point to the method's accuracy.
 MIN_FRACTION = 0.05
+#: A round's energy (2) target, whatever the paper's surface took (``options.CURVATURES``):
+#: formula (1)'s vector, its tangential part kept. With ``h n*``, a surface with its own exact
+#: normals is not a fixed point (its cotangent Laplacian is not normal to it where it is
+#: irregularly sampled) and the rounds stop well short of it (``experiments/refinement_normals.py``).
+ROUND_CURVATURE = "vector"
 
 
 def taken(moves, fitted: bool = False) -> bool:
     """Whether the last round is taken, ``moves`` the largest vertex moves (:func:`largest_move`,
     in units of the network's size) of the paper's solve from ``V*`` and then of each round so
-    far: its step is no larger than the one before, and for the first round at least
-    :data:`FIRST_STEP`, for a later one at least :data:`STEP_RATIO` of the step before and
-    :data:`MIN_FRACTION` of the paper's. ``fitted``: every free vertex's ``N*`` is a fitted
-    polynomial's gradient (``algebraic.py``), which has none of the biharmonic propagation's
-    bias that :data:`FIRST_STEP` guards against, so a first round needs no least step."""
+    far: the first round's step at least :data:`FIRST_STEP`, a later one's no larger than the
+    one before and at least :data:`MIN_FRACTION` of the paper's. ``fitted``: every free
+    vertex's ``N*`` is a fitted polynomial's gradient (``algebraic.py``), which has none of the
+    biharmonic propagation's bias that :data:`FIRST_STEP` guards against, so a first round
+    needs no least step. The first round's step is not compared with the paper's, a move of
+    another kind: on spot it is the larger, and the rounds still bring spot closer to its mesh
+    (``paper_figs/refinement.md``)."""
     last, before = moves[-1], moves[-2]
     if len(moves) == 2:
-        return (fitted or FIRST_STEP <= last) and last <= before
-    return STEP_RATIO * before <= last <= before and last >= MIN_FRACTION * moves[0]
+        return fitted or FIRST_STEP <= last
+    return MIN_FRACTION * moves[0] <= last <= before
 
 
 def may_go_on(moves) -> bool:
@@ -162,8 +167,7 @@ class Rounds:
     of the Laplacian's pattern (``operators.LaplacianPattern``), the open-boundary vertices
     ``rim (n,)``, the curve positions ``X_c (c,3)``, the rounds ``count (n,)`` that each
     vertex's component takes, the patches whose ``N*`` is fitted (``algebraic.PatchFits``);
-    static: the host solves, the most rounds any component takes, formula (1)'s ``curvature``
-    and whether any free vertex's ``N*`` is propagated (else every one is fitted, and a round
+    static: the host solves, the most rounds any component takes and whether any free vertex's ``N*`` is propagated (else every one is fitted, and a round
     makes one solve, not two). Hard constraints and the area energy (the defaults) only."""
 
     F: jax.Array
@@ -175,11 +179,10 @@ class Rounds:
     fits: tuple[PatchFits, ...]
     solves: MetricSolves = field(metadata=dict(static=True))
     rounds: int = field(metadata=dict(static=True))
-    curvature: str = field(metadata=dict(static=True))
     propagate: bool = field(default=True, metadata=dict(static=True))
 
     @classmethod
-    def of(cls, F, pattern, X_c, counts, curvature: str, fits: tuple[PatchFits, ...] = ()) -> "Rounds":
+    def of(cls, F, pattern, X_c, counts, fits: tuple[PatchFits, ...] = ()) -> "Rounds":
         """``counts (K,)``: the rounds of each connected component (``pattern.components``'
         labels), at least one of them one or more; ``fits`` as :func:`algebraic.patch_fits`."""
         counts = np.asarray(counts, np.int64)
@@ -191,7 +194,7 @@ class Rounds:
                    jnp.asarray(np.stack([pattern.rows, pattern.cols], 1)),
                    jnp.asarray(pattern.open_boundary()), jnp.asarray(X_c),
                    jnp.asarray(counts[pattern.components]), tuple(fits),
-                   MetricSolves(pattern, c), int(counts.max()), curvature, propagate)
+                   MetricSolves(pattern, c), int(counts.max()), propagate)
 
 
 def refined(r: Rounds, V: jax.Array, N_c: jax.Array, N: jax.Array, h: jax.Array):
@@ -211,9 +214,10 @@ def refined(r: Rounds, V: jax.Array, N_c: jax.Array, N: jax.Array, h: jax.Array)
 def refine_round(r: Rounds, V: jax.Array, N_c: jax.Array):
     """One round from the surface ``V (n,3)``, differentiable in ``V`` and ``N_c (c,3)``: the
     metric of ``V``, ``N*`` propagated with it (fitted on ``r.fits``' patches; not propagated
-    where they hold every free vertex), formula (1) on ``V`` and ``N*``, the solve of (3) with
-    energy (2) (area weights: ``L_s M^-1 L_s V_f = -L_s M^-1 L_s V_c - L_s H``), and
-    the normal part of the update: ``(V', N* (n,3), h (n,))``, ``h = H . N*``."""
+    where they hold every free vertex), formula (1)'s vector ``H`` on ``V`` and ``N*``
+    (:data:`ROUND_CURVATURE`), the solve of (3) with energy (2) (area weights:
+    ``L_s M^-1 L_s V_f = -L_s M^-1 L_s V_c - L_s H``), and the normal part of the update:
+    ``(V', N* (n,3), h (n,))``, ``h = H . N*``."""
     n, c = V.shape[0], r.X_c.shape[0]
     C = V[r.F]
     values = _laplacian_values(C, r.slot, r.index.shape[0])
@@ -243,7 +247,7 @@ def refine_round(r: Rounds, V: jax.Array, N_c: jax.Array):
     N_f = solve(-Q(known(N_c))[c:]) if r.propagate else jnp.ones((n - c, 3), V.dtype)
     N = fitted_normals(r.fits, V, N_c, normalize(jnp.concatenate([N_c, N_f])))
     hvec = mean_curvature_vectors_on(opposite_edges(V, r.F, M), N, r.F, n)
-    H = targets_from_hvec(hvec, N, r.curvature, r.rim)
+    H = targets_from_hvec(hvec, N, ROUND_CURVATURE, r.rim)
     X = jnp.concatenate([r.X_c, solve(-Q(known(r.X_c))[c:] - L(H)[c:])])
     nv = vertex_normals_jax(V, r.F)
     return V + dot(X - V, nv)[:, None] * nv, N, dot(H, N)

@@ -85,7 +85,7 @@ def test_cotan_mean_curvature_on_a_sphere():
     np.testing.assert_allclose(np.median(np.einsum("ij,ij->i", h, V)), 2 / 3, rtol=1e-3)
 
 
-@pytest.mark.parametrize("curvature", ["signed", "norm"])
+@pytest.mark.parametrize("curvature", ["signed", "norm", "vector"])
 def test_written_out_derivative_matches_autodiff(curvature):
     """``targets_from_normals``'s hand-written JVP and transpose against JAX's differentiation of
     the same formula (1) and targets, on an irregular closed mesh with some rim vertices, and
@@ -117,3 +117,37 @@ def test_written_out_derivative_matches_autodiff(curvature):
     unit = lambda X: X / jnp.linalg.norm(X, axis=-1, keepdims=True)  # noqa: E731
     assert jnp.abs(jax.jvp(normalize, (T,), (G,))[1] - jax.jvp(unit, (T,), (G,))[1]).max() < 1e-12
     assert jnp.abs(jax.vjp(normalize, T)[1](G)[0] - jax.vjp(unit, T)[1](G)[0]).max() < 1e-12
+
+
+def test_vector_target_keeps_a_sphere_sampled_by_a_lifted_planar_mesh():
+    """A refinement round's target (``refine.ROUND_CURVATURE``): on the unit hemisphere sampled
+    as the pipeline samples a patch (a planar Delaunay mesh lifted onto it, its triangles
+    stretched towards the rim), with its exact normals and three bands of vertices fixed, energy
+    (2) with formula (1)'s vector keeps the sphere; with ``h n*`` the solve moves it off, to
+    make the stretched mesh's cotangent Laplacian normal to it."""
+    import scipy.sparse.linalg as spl
+    import triangle
+
+    from curvejax.curvature import targets_from_hvec
+    from curvejax.propagate import biharmonic_matrix
+    from curvejax.solvers import fixed_blocks
+
+    rng = np.random.default_rng(0)
+    r, t = np.sqrt(rng.random(1500)) * 0.995, rng.random(1500) * 2 * np.pi
+    ring = np.linspace(0, 2 * np.pi, 120, endpoint=False)
+    P = np.vstack([np.c_[r * np.cos(t), r * np.sin(t)], np.c_[np.cos(ring), np.sin(ring)]])
+    F = triangle.triangulate(dict(vertices=P))["triangles"]
+    V = np.c_[P, np.sqrt(np.clip(1 - np.sum(P**2, 1), 0, None))]
+    fixed = (np.abs(V[:, 0]) < 0.04) | (np.abs(V[:, 1]) < 0.04) | (V[:, 2] < 0.05)
+    order = np.r_[np.flatnonzero(fixed), np.flatnonzero(~fixed)]  # the fixed vertices first
+    V, F, c, n = V[order], np.argsort(order)[F], int(fixed.sum()), len(V)
+    L, M = laplacian_and_areas(V[F], F, n)
+    Q_ff, Q_fc = fixed_blocks(biharmonic_matrix(L, M), c)
+    lu = spl.splu(Q_ff.tocsc())
+    hvec = _hvec(V, V, F)
+    rms = {}
+    for curvature in ("signed", "vector"):
+        H = np.asarray(targets_from_hvec(jnp.asarray(hvec), jnp.asarray(V), curvature, jnp.zeros(n, bool)))
+        X = np.vstack([V[:c], lu.solve(-(Q_fc @ V[:c]) - (L @ H)[c:])])
+        rms[curvature] = np.sqrt(np.mean((np.linalg.norm(X, axis=1) - 1) ** 2))
+    assert rms["vector"] < 0.3 * rms["signed"] and rms["vector"] < 0.006  # 0.0048 against 0.0206

@@ -9,7 +9,7 @@ from curvejax import examples, metrics
 from curvejax.errors import OptionError
 from curvejax.geometry import vertex_normals
 from curvejax.options import ROUNDS
-from curvejax.refine import (FIRST_STEP, MIN_FRACTION, STEP_RATIO, largest_move, network_size,
+from curvejax.refine import (FIRST_STEP, MIN_FRACTION, largest_move, network_size,
                              may_go_on, normal_update, rounds_taken, taken)
 from helpers import gradient_against_central_differences
 
@@ -56,22 +56,21 @@ def test_largest_move_is_in_units_of_the_network_size_which_a_rigid_motion_keeps
     assert largest_move(V, X, network_size(X_c)) == pytest.approx(0.15, rel=1e-14)
 
 
-def test_a_round_is_taken_while_the_steps_shrink_steadily():
+def test_a_round_is_taken_while_the_steps_shrink():
     # moves, in units of the network's size: the paper's step from V*, then each round's
-    assert FIRST_STEP == pytest.approx(0.006)
-    assert STEP_RATIO == pytest.approx(0.2) and MIN_FRACTION == pytest.approx(0.05)
+    assert FIRST_STEP == pytest.approx(0.006) and MIN_FRACTION == pytest.approx(0.05)
     # the first round: at least FIRST_STEP, whatever its ratio to the paper's step
     assert taken([0.06, 0.009]) and not taken([0.01, 0.004])  # the bored bunny's; the torus's
-    assert not taken([0.006, 0.0061])  # a step larger than the paper's
+    assert taken([0.0594, 0.0656])  # spot's: larger than the paper's
     assert taken([0.2, 0.0077])  # under 5% of the paper's step: that bounds later rounds only
-    # later rounds: at least a fifth of the step before and no larger
-    assert taken([0.03, 0.01, 0.003]) and not taken([0.03, 0.01, 0.0019])
+    # later rounds: no larger than the step before, and at least 5% of the paper's
+    assert taken([0.233, 0.0637, 0.0121])  # the tilted ellipsoid's: a fifth of the step before
     assert not taken([0.03, 0.01, 0.011])  # a step that grows
     assert not taken([0.1, 0.05, 0.0049])  # under 5% of the paper's step
     assert rounds_taken([]) == 0 and rounds_taken([0.01, 0.004]) == 0
     assert rounds_taken([0.05, 0.03, 0.01, 0.003]) == 3 and rounds_taken([0.03, 0.01, 0.011]) == 1
     # with every N* fitted (algebraic.py) a first round needs no least step, later ones as before
-    assert taken([0.01, 0.004], fitted=True) and not taken([0.006, 0.0061], fitted=True)
+    assert taken([0.01, 0.004], fitted=True) and not taken([0.04, 0.001, 0.0001], fitted=True)
     assert rounds_taken([0.04, 0.001, 0.0001], fitted=True) == 1
     # once a step is under 5% of the paper's, no later round can be taken: none is tried
     assert not may_go_on([0.04, 0.00095]) and may_go_on([0.04, 0.0035])
@@ -184,20 +183,20 @@ def test_tilted_ellipsoid_rounds_beat_the_paper_surface_twice():
     assert rms(default) < rms(paper) / 2
 
 
-def test_cow_front_takes_the_round_that_a_ratio_to_the_paper_step_refused():
-    """On the cow's front (an open real shape) the paper's step from ``V*`` is large, so its
-    first round's step is under ``STEP_RATIO`` of it; measured against the network's size it is
-    over ``FIRST_STEP``, the round is taken, and the surface comes closer to the cow's mesh."""
+def test_cow_front_takes_its_round_measured_against_the_network_size():
+    """On the cow's front (an open real shape) the paper's step from ``V*`` is large, its first
+    round's step a fifth of it; measured against the network's size it is over ``FIRST_STEP``,
+    the round is taken, and the surface comes closer to the cow's mesh."""
     pytest.importorskip("pymeshlab")
     net, truth = examples.real_shape("cow-front")
     paper = curvejax.surface(net, refine=0)
     default = curvejax.surface(net)
     (moves,) = default.refinement
     paper_step, first = moves[:2]
-    assert first < STEP_RATIO * paper_step and first >= FIRST_STEP
+    assert first < 0.2 * paper_step and first >= FIRST_STEP
     assert rounds_taken(moves) >= 1
 
     def rms(s):
         return np.sqrt(np.mean(metrics.percent_distance(s.vertices, truth.vertices, truth.faces) ** 2))
 
-    assert rms(default) < rms(paper) - 0.005  # 0.342% -> 0.336% of the diagonal
+    assert rms(default) < rms(paper) - 0.004  # 0.342% -> 0.338% of the diagonal
