@@ -56,8 +56,10 @@ from .sparse import symmetric_product
 #: ``paper_figs/refinement.md``).
 FIRST_STEP = 0.006
 #: A later round whose step is below this fraction of the paper's own (``V*`` to the solve) is
-#: not taken: the iteration was already at its fixed point to the method's accuracy.
-MIN_FRACTION = 0.05
+#: not taken: the iteration was already at its fixed point to the method's accuracy
+#: (``paper_figs/refinement.md``: where the fitted ``N*`` makes one round enough, the second
+#: step is far below it; where rounds keep gaining, as on the tilted ellipsoid, above it).
+MIN_FRACTION = 0.01
 #: A round's energy (2) target, whatever the paper's surface took (``options.CURVATURES``):
 #: formula (1)'s vector, its tangential part kept. With ``h n*``, a surface with its own exact
 #: normals is not a fixed point (its cotangent Laplacian is not normal to it where it is

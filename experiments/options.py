@@ -16,6 +16,7 @@ from tqdm import tqdm
 
 import curvejax
 from curvejax import examples, metrics
+from curvejax.options import CURVATURES
 from _experiment import arguments, write_csv
 
 SHAPES = {
@@ -27,7 +28,7 @@ SHAPES = {
 
 def run(quick: bool = False, out: Path = Path("paper_figs")) -> list[dict]:
     rows = []
-    combos = list(itertools.product(SHAPES, ("initial", "planar"), ("signed", "norm"), ("area", "uniform")))
+    combos = list(itertools.product(SHAPES, ("initial", "planar"), CURVATURES, ("area", "uniform")))
     for shape, laplacian, curvature, energy in tqdm(combos, desc="options"):
         make, dist = SHAPES[shape]
         net = make(quick)

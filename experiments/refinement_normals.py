@@ -8,7 +8,9 @@ energy (2) then follow ``N*``. On the analytic networks rounds make the surface 
 (``paper_figs/refinement_rounds.csv``). This script runs six rounds from the paper's surface at
 the default spacing, on the analytic networks, the tilted ellipsoid and the real shapes, with
 ``N*`` made in several ways, everything else as in ``refine.py`` (the normal part of each update
-kept), host-side with SciPy's LU:
+kept), host-side with SciPy's LU, each with energy (2)'s target formula (1)'s vector (``vector``,
+``refine.ROUND_CURVATURE``) and with the ``h n*`` of the paper's surface (``signed``, the rounds'
+target before):
 
 - ``biharmonic``: the paper's propagation, ``Q_ff N_f = -Q_fc N_c``, normalised (``refine.py``'s
   where no patch is fitted);
@@ -47,7 +49,7 @@ kept), host-side with SciPy's LU:
   is the vertex's field (:func:`quadric_normals`; curve vertices take the mean of their
   patches'). Exact on every quadric (the sphere, the ellipsoids), a model, not a smoothing.
 
-Writes DIR/refinement_normals.csv: network, variant, round (0: the paper's surface), RMS and
+Writes DIR/refinement_normals.csv: network, variant, target, round (0: the paper's surface), RMS and
 max distance to the truth in % of its diagonal, the largest move of the round in % of the
 network's size (``refine.network_size``; round 0: the paper's step from ``V*``), and
 ``curve_angle``, a measure that needs no truth: the RMS angle in degrees between the surface's
@@ -60,6 +62,8 @@ the curves in edges (:func:`angle_rows`). ``--quick``: sphere, torus and spot on
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spl
@@ -69,12 +73,15 @@ from curvejax.operators import LaplacianPattern, laplacian_and_areas
 from curvejax.model import Problem, build_model, discretize, evaluate
 from curvejax.propagate import biharmonic_matrix
 from curvejax.solvers import fixed_blocks
-from curvejax.refine import largest_move, network_size, normal_update
+from curvejax.refine import ROUND_CURVATURE, largest_move, network_size, normal_update
 from _experiment import ANALYTIC, arguments, print_rows, with_truth, write_csv
 
 VARIANTS = ("biharmonic", "algebraic", "exact", "gauss", "gauss-far", "gauss-clip", "gauss-ext", "codazzi",
             "mismatch", "quadric")
 ROUNDS, STEPS, RINGS, PERCENTILE = 6, 3, 2, 5
+#: energy (2)'s target in each round (``options.CURVATURES``): ``refine.py``'s (formula (1)'s
+#: vector) and the ``h n*`` that it took before
+TARGETS = (ROUND_CURVATURE, "signed")
 #: the distances from the curves, in edges, that the angles are binned by
 HOP_BINS = ((0, 0), (1, 1), (2, 2), (3, 5), (6, 10), (11, 10**6))
 
@@ -210,14 +217,14 @@ def propagated(variant, V, N_c, L, M, lu, Q_fc, c, near, exact=None, F=None, fac
     return N
 
 
-def one_round(variant, V, problem, N_c, pattern, rim, near, exact=None, face_patch=None):
+def one_round(variant, target, V, problem, N_c, pattern, rim, near, exact=None, face_patch=None):
     F, n, c = problem.F, problem.n, len(problem.X_c)
     L, M = laplacian_and_areas(V[F], F, n, pattern)
     Q_ff, Q_fc = fixed_blocks(biharmonic_matrix(L, M), c)
     lu = spl.splu(Q_ff.tocsc())
     N = propagated(variant, V, N_c, L, M, lu, Q_fc, c, near, exact, F, face_patch)
     hvec = np.asarray(mean_curvature_vectors(V, N, F, M, n))
-    H = np.asarray(targets_from_hvec(hvec, N, "signed", rim))
+    H = np.asarray(targets_from_hvec(hvec, N, target, rim))
     X = np.vstack([problem.X_c, lu.solve(-(Q_fc @ problem.X_c) - (L @ H)[c:])])
     return normal_update(V, X, F)
 
@@ -280,15 +287,16 @@ def rows_for(name, net, distance):
     rim, near = pattern.open_boundary(), near_curves(F, n, c, RINGS)
     rows, exact = [], truth_normals(name)
     angles = angle_rows(name, V0, problem, N_c, pattern, exact)
-    for variant in VARIANTS:
+    for variant, target in itertools.product(VARIANTS, TARGETS):
         V, move = V0, 100 * largest_move(V_star, V0, size)
         for k in range(ROUNDS + 1):
             if k:
-                X = one_round(variant, V, problem, N_c, pattern, rim, near, exact,
+                X = one_round(variant, target, V, problem, N_c, pattern, rim, near, exact,
                               disc.tessellation.face_patch)
                 V, move = X, 100 * largest_move(V, X, size)
             d = distance(V)
-            rows.append(dict(network=name, variant=variant, round=k, rms=float(np.sqrt(np.mean(d**2))),
+            rows.append(dict(network=name, variant=variant, target=target, round=k,
+                             rms=float(np.sqrt(np.mean(d**2))),
                              max=float(d.max()), move=move, curve_angle=curve_angle(V, F, N_c, rim)))
     return rows, angles
 

@@ -94,8 +94,10 @@ def test_fig6_hausdorff_between_consecutive_sphere_meshes_decreases():
     d = np.array([r["hausdorff_to_next"] for r in rows[:-1]])
     # measured 0.0124, 0.0033 (then 0.00099, 0.00025, 0.000062: order 1.9, 1.7, 2.0, 2.0)
     assert d[1] < d[0] / 3
-    # the limit is not the exact sphere: the distance to it stays near 1e-3 at every level
-    assert all(5e-4 < r["truth_max"] < 5e-3 for r in rows)
+    # with the round on the fitted N* the meshes converge to the exact sphere: the largest
+    # distance to it falls 3x per halving (measured 0.0055, 0.0015, 0.0006)
+    m = np.array([r["truth_max"] for r in rows])
+    assert (m[1:] < m[:-1] / 2).all() and m[-1] < 1e-3
 
 
 def test_fig6_finest_meshes_have_four_times_the_vertices():

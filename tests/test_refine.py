@@ -58,22 +58,22 @@ def test_largest_move_is_in_units_of_the_network_size_which_a_rigid_motion_keeps
 
 def test_a_round_is_taken_while_the_steps_shrink():
     # moves, in units of the network's size: the paper's step from V*, then each round's
-    assert FIRST_STEP == pytest.approx(0.006) and MIN_FRACTION == pytest.approx(0.05)
+    assert FIRST_STEP == pytest.approx(0.006) and MIN_FRACTION == pytest.approx(0.01)
     # the first round: at least FIRST_STEP, whatever its ratio to the paper's step
     assert taken([0.06, 0.009]) and not taken([0.01, 0.004])  # the bored bunny's; the torus's
     assert taken([0.0594, 0.0656])  # spot's: larger than the paper's
-    assert taken([0.2, 0.0077])  # under 5% of the paper's step: that bounds later rounds only
-    # later rounds: no larger than the step before, and at least 5% of the paper's
-    assert taken([0.233, 0.0637, 0.0121])  # the tilted ellipsoid's: a fifth of the step before
+    assert taken([0.7, 0.0065])  # under 1% of the paper's step: that bounds later rounds only
+    # later rounds: no larger than the step before, and at least 1% of the paper's
+    assert taken([0.233, 0.0644, 0.0121, 0.00267])  # the tilted ellipsoid's: a fifth of the step before
     assert not taken([0.03, 0.01, 0.011])  # a step that grows
-    assert not taken([0.1, 0.05, 0.0049])  # under 5% of the paper's step
+    assert not taken([0.1, 0.05, 0.00099])  # under 1% of the paper's step
     assert rounds_taken([]) == 0 and rounds_taken([0.01, 0.004]) == 0
     assert rounds_taken([0.05, 0.03, 0.01, 0.003]) == 3 and rounds_taken([0.03, 0.01, 0.011]) == 1
     # with every N* fitted (algebraic.py) a first round needs no least step, later ones as before
     assert taken([0.01, 0.004], fitted=True) and not taken([0.04, 0.001, 0.0001], fitted=True)
     assert rounds_taken([0.04, 0.001, 0.0001], fitted=True) == 1
-    # once a step is under 5% of the paper's, no later round can be taken: none is tried
-    assert not may_go_on([0.04, 0.00095]) and may_go_on([0.04, 0.0035])
+    # once a step is under 1% of the paper's, no later round can be taken: none is tried
+    assert not may_go_on([0.04, 0.00039]) and may_go_on([0.04, 0.0007])
 
 
 def test_sphere_takes_no_round_and_keeps_the_paper_surface(monkeypatch):
