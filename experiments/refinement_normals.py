@@ -8,9 +8,9 @@ energy (2) then follow ``N*``. On the analytic networks rounds make the surface 
 (``paper_figs/refinement_rounds.csv``). This script runs six rounds from the paper's surface at
 the default spacing, on the analytic networks, the tilted ellipsoid and the real shapes, with
 ``N*`` made in several ways, everything else as in ``refine.py`` (the normal part of each update
-kept), host-side with SciPy's LU, each with energy (2)'s target formula (1)'s vector (``vector``,
-``refine.ROUND_CURVATURE``) and with the ``h n*`` of the paper's surface (``signed``, the rounds'
-target before):
+kept), host-side with SciPy's LU, each with the ``h n*`` of the paper's surface as energy
+(2)'s target (``signed``, the rounds' target before), and :data:`VECTOR_VARIANTS` also with
+formula (1)'s vector (``vector``, ``refine.ROUND_CURVATURE``):
 
 - ``biharmonic``: the paper's propagation, ``Q_ff N_f = -Q_fc N_c``, normalised (``refine.py``'s
   where no patch is fitted);
@@ -62,8 +62,6 @@ the curves in edges (:func:`angle_rows`). ``--quick``: sphere, torus and spot on
 
 from __future__ import annotations
 
-import itertools
-
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spl
@@ -79,9 +77,9 @@ from _experiment import ANALYTIC, arguments, print_rows, with_truth, write_csv
 VARIANTS = ("biharmonic", "algebraic", "exact", "gauss", "gauss-far", "gauss-clip", "gauss-ext", "codazzi",
             "mismatch", "quadric")
 ROUNDS, STEPS, RINGS, PERCENTILE = 6, 3, 2, 5
-#: energy (2)'s target in each round (``options.CURVATURES``): ``refine.py``'s (formula (1)'s
-#: vector) and the ``h n*`` that it took before
-TARGETS = (ROUND_CURVATURE, "signed")
+#: energy (2)'s target in each round (``options.CURVATURES``): the ``h n*`` that ``refine.py``
+#: took before, for every variant, and its own (formula (1)'s vector) for these
+VECTOR_VARIANTS = ("biharmonic", "algebraic", "exact")
 #: the distances from the curves, in edges, that the angles are binned by
 HOP_BINS = ((0, 0), (1, 1), (2, 2), (3, 5), (6, 10), (11, 10**6))
 
@@ -287,7 +285,8 @@ def rows_for(name, net, distance):
     rim, near = pattern.open_boundary(), near_curves(F, n, c, RINGS)
     rows, exact = [], truth_normals(name)
     angles = angle_rows(name, V0, problem, N_c, pattern, exact)
-    for variant, target in itertools.product(VARIANTS, TARGETS):
+    pairs = [(v, t) for v in VARIANTS for t in ((ROUND_CURVATURE, "signed") if v in VECTOR_VARIANTS else ("signed",))]
+    for variant, target in pairs:
         V, move = V0, 100 * largest_move(V_star, V0, size)
         for k in range(ROUNDS + 1):
             if k:
