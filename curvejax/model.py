@@ -45,7 +45,8 @@ from .network import CurveNetwork
 from .operators import LaplacianPattern, cotangents, laplacian_and_areas, voronoi_areas
 from .options import HOST_BASELINES, Options
 from .propagate import biharmonic_matrix, propagate, propagate_normals
-from .refine import ROUND_CURVATURE, Rounds, largest_move, may_go_on, network_size, normal_update, refined, taken
+from .refine import (ROUND_CURVATURE, Rounds, largest_move, may_go_on, network_size, normal_update,
+                     refined, taken)
 from .resample import Resampling, resample, round_up
 from .solvers import (SolvedProduct, min_quad_with_fixed, raised_as_solve_error, shared_analyses,
                       solver_of)

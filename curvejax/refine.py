@@ -169,8 +169,9 @@ class Rounds:
     of the Laplacian's pattern (``operators.LaplacianPattern``), the open-boundary vertices
     ``rim (n,)``, the curve positions ``X_c (c,3)``, the rounds ``count (n,)`` that each
     vertex's component takes, the patches whose ``N*`` is fitted (``algebraic.PatchFits``);
-    static: the host solves, the most rounds any component takes and whether any free vertex's ``N*`` is propagated (else every one is fitted, and a round
-    makes one solve, not two). Hard constraints and the area energy (the defaults) only."""
+    static: the host solves, the most rounds any component takes and whether any free vertex's
+    ``N*`` is propagated (else every one is fitted, and a round makes one solve, not two). Hard
+    constraints and the area energy (the defaults) only."""
 
     F: jax.Array
     slot: jax.Array

@@ -49,8 +49,8 @@ formula (1)'s vector (``vector``, ``refine.ROUND_CURVATURE``):
   is the vertex's field (:func:`quadric_normals`; curve vertices take the mean of their
   patches'). Exact on every quadric (the sphere, the ellipsoids), a model, not a smoothing.
 
-Writes DIR/refinement_normals.csv: network, variant, target, round (0: the paper's surface), RMS and
-max distance to the truth in % of its diagonal, the largest move of the round in % of the
+Writes DIR/refinement_normals.csv: network, variant, target, round (0: the paper's surface), RMS
+and max distance to the truth in % of its diagonal, the largest move of the round in % of the
 network's size (``refine.network_size``; round 0: the paper's step from ``V*``), and
 ``curve_angle``, a measure that needs no truth: the RMS angle in degrees between the surface's
 vertex normals and the input normals at the curve vertices off the open boundary (the normal
@@ -285,8 +285,8 @@ def rows_for(name, net, distance):
     rim, near = pattern.open_boundary(), near_curves(F, n, c, RINGS)
     rows, exact = [], truth_normals(name)
     angles = angle_rows(name, V0, problem, N_c, pattern, exact)
-    pairs = [(v, t) for v in VARIANTS for t in ((ROUND_CURVATURE, "signed") if v in VECTOR_VARIANTS else ("signed",))]
-    for variant, target in pairs:
+    targets = {v: (ROUND_CURVATURE, "signed") if v in VECTOR_VARIANTS else ("signed",) for v in VARIANTS}
+    for variant, target in ((v, t) for v in VARIANTS for t in targets[v]):
         V, move = V0, 100 * largest_move(V_star, V0, size)
         for k in range(ROUNDS + 1):
             if k:
