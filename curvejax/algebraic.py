@@ -84,8 +84,11 @@ def normal_equations(J, N, w=None, xp=np):
     ``J (..., s, 3, m) t``, the samples weighted by ``w (..., s)`` (padding 0)."""
     w = xp.ones(N.shape[:-1]) if w is None else w
     PJ = J - N[..., :, None] * xp.einsum("...sd,...sdq->...sq", N, J)[..., None, :]  # (I - N N') J
-    A = xp.einsum("...s,...sdp,...sdq->...pq", w, J, PJ)
-    return A, xp.einsum("...s,...sd,...sdq->...q", w, N, J)
+    # one matrix product over the samples and axes (a three-operand einsum would loop in C)
+    shape = J.shape[:-3] + (J.shape[-3] * 3, J.shape[-1])
+    WJ = (w[..., :, None, None] * J).reshape(shape)
+    A = xp.swapaxes(WJ, -1, -2) @ PJ.reshape(shape)
+    return A, xp.einsum("...sd,...sdq->...q", w[..., :, None] * N, J)
 
 
 def fitted_coefficients(J, N, w=None, xp=np):
@@ -97,11 +100,15 @@ def fitted_coefficients(J, N, w=None, xp=np):
     return t / xp.sum(b * t, axis=-1, keepdims=True)
 
 
-def misfit(J, N, t) -> float:
-    """The RMS angle in degrees between the gradients ``J (s,3,m) t`` and the normals ``N``."""
-    G = np.einsum("sdq,q->sd", J, t)
-    cos = np.sum(G * N, 1) / np.linalg.norm(G, axis=1)
-    return float(np.degrees(np.sqrt(np.mean(np.arccos(np.clip(cos, -1.0, 1.0)) ** 2))))
+def misfit(J, N, t, w=None):
+    """The RMS angle in degrees between the gradients ``J (..., s,3,m) t (..., m)`` and the
+    normals ``N (..., s,3)``, over the samples weighted by ``w (..., s)`` (padding 0):
+    ``(...)``."""
+    w = np.ones(N.shape[:-1]) if w is None else w
+    G = np.einsum("...sdq,...q->...sd", J, t)
+    cos = np.sum(G * N, -1) / np.maximum(np.linalg.norm(G, axis=-1), np.finfo(float).tiny)
+    angle = np.arccos(np.clip(cos, -1.0, 1.0))
+    return np.degrees(np.sqrt(np.sum(w * angle ** 2, -1) / np.sum(w, -1)))
 
 
 def frame(P: np.ndarray) -> tuple[np.ndarray, float]:
@@ -132,18 +139,25 @@ class PatchFits:
     @classmethod
     def of(cls, fits: list, X_c: np.ndarray, exps: tuple) -> "PatchFits":
         """``fits``: ``(samples, inner)`` index arrays, one pair per patch."""
-        s, k = max(len(b) for b, _ in fits), max(len(i) for _, i in fits)
-        samples, weight = np.zeros((len(fits), s), np.int64), np.zeros((len(fits), s))
-        inner, kept = np.zeros((len(fits), k), np.int64), []
-        origin, scale = np.zeros((len(fits), 3)), np.zeros(len(fits))
-        for p, (b, i) in enumerate(fits):
-            samples[p], weight[p, :len(b)] = b[0], 1.0
-            samples[p, :len(b)] = b
-            inner[p], inner[p, :len(i)] = i[0], i
-            kept += range(p * k, p * k + len(i))
-            origin[p], scale[p] = frame(X_c[b])
-        J = gradient_basis((X_c[samples] - origin[:, None]) / scale[:, None, None], exps)
-        return cls(*map(jnp.asarray, (samples, weight, J, inner, origin, scale)), exps, tuple(kept))
+        padded = _padded(fits, X_c, exps)
+        return cls(*map(jnp.asarray, padded[:-1]), exps, padded[-1])
+
+
+def _padded(fits: list, X_c: np.ndarray, exps: tuple) -> tuple:
+    """:class:`PatchFits`' fields as NumPy arrays, ``kept`` last, for ``fits`` as
+    :meth:`PatchFits.of`."""
+    s, k = max(len(b) for b, _ in fits), max(len(i) for _, i in fits)
+    samples, weight = np.zeros((len(fits), s), np.int64), np.zeros((len(fits), s))
+    inner, kept = np.zeros((len(fits), k), np.int64), []
+    origin, scale = np.zeros((len(fits), 3)), np.zeros(len(fits))
+    for p, (b, i) in enumerate(fits):
+        samples[p], weight[p, :len(b)] = b[0], 1.0
+        samples[p, :len(b)] = b
+        inner[p], inner[p, :len(i)] = i[0], i
+        kept += range(p * k, p * k + len(i))
+        origin[p], scale[p] = frame(X_c[b])
+    J = gradient_basis((X_c[samples] - origin[:, None]) / scale[:, None, None], exps)
+    return samples, weight, J, inner, origin, scale, tuple(kept)
 
 
 def patch_fits(X_c: np.ndarray, N_c: np.ndarray, F: np.ndarray, face_patch: np.ndarray | None,
@@ -154,25 +168,31 @@ def patch_fits(X_c: np.ndarray, N_c: np.ndarray, F: np.ndarray, face_patch: np.n
     face's patch ``face_patch (m,)`` (None: no patches, none fitted)."""
     if face_patch is None:
         return ()
-    c, by_degree = len(X_c), {d: [] for d in DEGREES}
+    c = len(X_c)
     vertex_patch = np.full(n, -1)
     vertex_patch[F.ravel()] = np.repeat(face_patch, 3)
-    for q in np.unique(face_patch):
-        at = np.unique(F[face_patch == q])
-        samples, inner = at[at < c], at[(at >= c) & (vertex_patch[at] == q)]
-        if len(inner) == 0 or len(samples) == 0:
-            continue
-        origin, scale = frame(X_c[samples])
-        for degree in DEGREES:
-            exps = exponents(degree)
-            if len(samples) < SAMPLES_PER_COEFFICIENT * len(exps):
-                break
-            J = gradient_basis((X_c[samples] - origin) / scale, exps)
-            A = normal_equations(J, N_c[samples])[0]
-            second = np.linalg.eigvalsh(A)[1] / np.trace(A)
-            if second >= DETERMINED and misfit(J, N_c[samples], fitted_coefficients(J, N_c[samples])) <= MISFIT:
-                by_degree[degree].append((samples, inner))
-                break
+    # each patch's vertices, by patch then vertex: one sort for all patches
+    pairs = np.unique(np.repeat(face_patch, 3).astype(np.int64) * n + F.ravel())
+    patch_of, at = np.divmod(pairs, n)
+    starts = np.flatnonzero(np.diff(patch_of, prepend=-1))
+    patches = []
+    for at_q, q in zip(np.split(at, starts[1:]), patch_of[starts]):
+        samples, inner = at_q[at_q < c], at_q[(at_q >= c) & (vertex_patch[at_q] == q)]
+        if len(inner) and len(samples):
+            patches.append((samples, inner))
+    by_degree = {}
+    for degree in DEGREES:  # every patch left is fitted at once, padded to the largest
+        exps = exponents(degree)
+        patches = [f for f in patches if len(f[0]) >= SAMPLES_PER_COEFFICIENT * len(exps)]
+        if not patches:
+            break
+        samples, weight, J, *_ = _padded(patches, X_c, exps)
+        N = N_c[samples]
+        A = normal_equations(J, N, weight)[0]
+        second = np.linalg.eigvalsh(A)[:, 1] / np.trace(A, axis1=1, axis2=2)
+        good = (second >= DETERMINED) & (misfit(J, N, fitted_coefficients(J, N, weight), weight) <= MISFIT)
+        by_degree[degree] = [f for f, g in zip(patches, good) if g]
+        patches = [f for f, g in zip(patches, good) if not g]
     return tuple(PatchFits.of(f, X_c, exponents(d)) for d, f in by_degree.items() if f)
 
 
