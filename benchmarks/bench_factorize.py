@@ -7,7 +7,8 @@ factorisation and back-substitution of three right-hand sides with cholespy, PAR
 curvejax's settings: the classic factorisation, and the two-level one that ``many_solves``
 picks) and SciPy's SuperLU, next to libigl's whole ``harmonic(k=2)`` on the same mesh; for the
 second matrix (weights from ``V*``, same pattern) a PARDISO factor sharing the first's analysis,
-against conjugate gradients preconditioned by the first matrix's factor.
+classic and two-level (what a refinement round pays for its matrix, ``refine.py``), against
+conjugate gradients preconditioned by the first matrix's factor.
 The medians of ``--runs`` runs go to DIR/bench_factorize.md (default benchmarks/results/).
 This is the measurement behind ``solvers/direct.py``'s choice of factoriser.
 """
@@ -74,6 +75,13 @@ def bench(h: float, runs: int) -> dict:
     b2 = -(B2 @ problem.X_c)
     # (first alive: the second shares its analysis)
     row["second: factor"], _ = _median(lambda: direct.CholeskyFactor(A2) and None, runs)
+    if direct.pypardiso is not None:  # the same with the two-level analysis, and its solve
+        first_many = direct.CholeskyFactor(A, many_solves=True)
+        row["second: many factor"], _ = _median(lambda: direct.CholeskyFactor(A2, many_solves=True) and None,
+                                                runs)
+        second = direct.CholeskyFactor(A2, many_solves=True)
+        row["second: many solve3"], _ = _median(lambda: second.solve(b2), runs)
+        del first_many, second
     steps = []
     P = sla.LinearOperator(A2.shape, matvec=first.solve)
 

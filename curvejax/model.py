@@ -253,8 +253,10 @@ def build_model(problem: Problem, options: Options = Options(), many_solves: boo
 
     ``options``: the method, solver, soft constraints, Laplacian, curvature and energy
     (``options.refine`` is :func:`solve_problem`'s: one model is one solve).
-    ``many_solves``: whether the model will be evaluated many times (``normals_to_vertices``),
-    which makes faster back-substitution worth a costlier factorisation (``solvers.direct``).
+    ``many_solves``: whether the model's factors' pattern will be solved with or factorised
+    again many times (``normals_to_vertices``; :func:`solve_problem`, whose rounds factorise it
+    again), which makes a costlier analysis with faster numeric factorisations and
+    back-substitutions worth it (``solvers.direct``).
     ``initial (n,3)``: the surface to take the metric, ``N*`` and formula (1) from instead of
     the biharmonic ``V*`` (a refinement round, ``refine.py``; method ``"ours"`` with
     ``laplacian="initial"``, which the caller checks), whose target is then formula (1)'s vector
@@ -422,7 +424,11 @@ def solve_problem(problem: Problem, normals_in: np.ndarray, options: Options) ->
     :func:`curvejax.surface` returns, as arrays."""
     rounds = options.rounds()
     with shared_analyses():  # the rounds' factors reuse the paper's model's analysis
-        model, timings = build_model(problem, options)
+        # the rounds make more factors of the paper's pattern: the costlier analysis that makes
+        # numeric factors and solves faster pays for itself by the first round
+        # (``solvers.direct``). Every method and ``refine=0`` take it too, so that a refused
+        # round leaves the paper's surface, and the biharmonic baseline ours' V*, to the bit.
+        model, timings = build_model(problem, options, many_solves=True)
         first = evaluate(model, normals_in, timings, problem)
         del model  # its factors, before the rounds make theirs
         fits = round_fits(problem, normals_in) if rounds else ()
@@ -452,7 +458,7 @@ def refine_on_host(problem: Problem, normals_in, options: Options, rounds: int, 
         if not going:
             break
         t = time.perf_counter()
-        model, _ = build_model(problem, options, initial=V, fits=fits)
+        model, _ = build_model(problem, options, many_solves=True, initial=V, fits=fits)
         X, N_round, _, h_round, _ = evaluate(model, normals_in, {}, problem)
         del model
         X = normal_update(V, X, problem.F)

@@ -58,10 +58,11 @@ _IDS = itertools.count()
 #: definite system does not need; the parallel solve (25); PARDISO's count of the factor's
 #: non-zeros (18 < 0).
 _PARDISO_IPARM = {1: 1, 2: 0, 8: 0, 10: 0, 11: 0, 13: 0, 18: -1, 25: 1}
-#: The factorisation (iparm 24) for a factor solved with a few times (``many_solves=False``) or
-#: many (True): the classic one has the cheapest analysis; the two-level one (24 = 1) orders for
-#: less fill, which costs more analysis but speeds up the back-substitutions that re-solves for
-#: new normals are made of (``benchmarks/bench_factorize.py``).
+#: The factorisation (iparm 24) for a pattern solved with a few times (``many_solves=False``) or
+#: many, or factorised again (True): the classic one has the cheapest analysis; the two-level one
+#: (24 = 1) orders for less fill, which costs more analysis but speeds up the back-substitutions
+#: that re-solves for new normals are made of and the numeric factorisations that share the
+#: analysis, one per refinement round (``benchmarks/bench_factorize.py``: "second").
 _FACTORISATION = {False: 0, True: 1}
 #: How many numeric factors one analysis serves (PARDISO's ``maxfct``).
 _MAX_FACTORS = 4
