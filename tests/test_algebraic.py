@@ -59,6 +59,30 @@ def test_the_quadrics_patches_are_fitted_and_noisy_normals_and_the_torus_are_not
     assert [f.exps for f in round_fits(problem, net.normals)] == [algebraic.exponents(4)]
 
 
+def test_each_patch_is_judged_by_its_own_boundary_normals():
+    """The patches are fitted all at once, padded to the largest: turning the normals near one
+    pole refuses the patches that touch it and no other, as fitting each patch alone says."""
+    net = examples.sphere(spacing=0.15)
+    problem = Problem.of(discretize(net))
+    bent = net.normals.copy()
+    north = net.points[:, 2] > 0.8
+    bent[north] += [0.05, 0.0, 0.0]
+    bent /= np.linalg.norm(bent, axis=1, keepdims=True)
+    fitted = algebraic.fitted_vertices(round_fits(problem, bent), problem.n)
+    N_c = np.asarray(problem.S @ bent)
+    N_c /= np.linalg.norm(N_c, axis=1, keepdims=True)
+    c, F, patch = len(problem.X_c), problem.F, problem.face_patch
+    vertex_patch = np.empty(problem.n, np.int64)
+    vertex_patch[F.ravel()] = np.repeat(patch, 3)
+    alone = []
+    for q in np.unique(patch):
+        at = np.unique(F[patch == q])
+        samples, inner = at[at < c], at[(at >= c) & (vertex_patch[at] == q)]
+        alone.append(_fit(problem.X_c[samples], N_c[samples], 2) <= algebraic.MISFIT)
+        assert (fitted[inner] == alone[-1]).all()
+    assert any(alone) and not all(alone)
+
+
 @pytest.mark.parametrize("name", ["sphere", "ellipsoid"])
 def test_the_default_is_several_times_closer_than_the_paper_surface(name):
     """With every patch's ``N*`` fitted, the first round is taken however small its step
