@@ -9,8 +9,9 @@ energy (2) then follow ``N*``. On the analytic networks rounds make the surface 
 the default spacing, on the analytic networks, the tilted ellipsoid and the real shapes, with
 ``N*`` made in several ways, everything else as in ``refine.py`` (the normal part of each update
 kept), host-side with SciPy's LU, each with the ``h n*`` of the paper's surface as energy
-(2)'s target (``signed``, the rounds' target before), and :data:`VECTOR_VARIANTS` also with
-formula (1)'s vector (``vector``, ``refine.ROUND_CURVATURE``):
+(2)'s target (``signed``, the rounds' target before), :data:`VECTOR_VARIANTS` also with
+formula (1)'s vector (``vector``, ``refine.ROUND_CURVATURE``) and :data:`VECTOR_ONLY` with it
+alone:
 
 - ``biharmonic``: the paper's propagation, ``Q_ff N_f = -Q_fc N_c``, normalised (``refine.py``'s
   where no patch is fitted);
@@ -20,6 +21,8 @@ formula (1)'s vector (``vector``, ``refine.ROUND_CURVATURE``):
   on the sphere, torus and ellipsoid, elsewhere the truth mesh's vertex normals interpolated at
   each vertex's nearest point on it (:func:`truth_normals`). Where even these leave the
   surface short of a target, a better ``N*`` cannot reach it;
+- ``exact-near`` / ``exact-far``: the oracle only within :data:`ORACLE_HOPS` edges of the curves /
+  only beyond, ``biharmonic`` elsewhere: where ``N*`` has to be right;
 - ``gauss``: three fixed-point steps of ``Q_ff N_f = -Q_fc N_c + (L_s T)_f`` with
   ``T = (N . Delta N) N``, the normal part of the field's own Laplacian: energy (2)'s form,
   with the field's curvature target taken from itself. A sphere's normal field is then an
@@ -74,12 +77,17 @@ from curvejax.solvers import fixed_blocks
 from curvejax.refine import ROUND_CURVATURE, largest_move, network_size, normal_update
 from _experiment import ANALYTIC, arguments, print_rows, with_truth, write_csv
 
-VARIANTS = ("biharmonic", "algebraic", "exact", "gauss", "gauss-far", "gauss-clip", "gauss-ext", "codazzi",
+VARIANTS = ("biharmonic", "algebraic", "exact", "exact-near", "exact-far", "gauss", "gauss-far", "gauss-clip", "gauss-ext", "codazzi",
             "mismatch", "quadric")
 ROUNDS, STEPS, RINGS, PERCENTILE = 6, 3, 2, 5
 #: energy (2)'s target in each round (``options.CURVATURES``): the ``h n*`` that ``refine.py``
-#: took before, for every variant, and its own (formula (1)'s vector) for these
-VECTOR_VARIANTS = ("biharmonic", "algebraic", "exact")
+#: took before, for every variant, and its own (formula (1)'s vector) for these: the shipped
+#: fields, the oracle, and the two closest to it on the real shapes with ``h n*``
+VECTOR_VARIANTS = ("biharmonic", "algebraic", "exact", "mismatch", "quadric")
+#: variants run with formula (1)'s vector only
+VECTOR_ONLY = ("exact-near", "exact-far")
+#: the band of ``exact-near``, in edges from the curves
+ORACLE_HOPS = 3
 #: the distances from the curves, in edges, that the angles are binned by
 HOP_BINS = ((0, 0), (1, 1), (2, 2), (3, 5), (6, 10), (11, 10**6))
 
@@ -177,13 +185,15 @@ def quadric_normals(V, F, face_patch, N_c, c):
     return np.where(count[:, None] > 0, total / np.maximum(count, 1)[:, None], own)
 
 
-def propagated(variant, V, N_c, L, M, lu, Q_fc, c, near, exact=None, F=None, face_patch=None):
+def propagated(variant, V, N_c, L, M, lu, Q_fc, c, near, exact=None, F=None, face_patch=None, band=None):
     """``N* (n,3)`` on the surface ``V`` (faces ``F``, their patches ``face_patch``) by
     ``variant`` (module docstring); ``exact``: the truth's normals (:func:`truth_normals`) for
-    the ``exact`` variant."""
+    the ``exact`` variants, ``band (n,)`` the vertices within :data:`ORACLE_HOPS` of the curves."""
     N = unit(np.vstack([N_c, lu.solve(-(Q_fc @ N_c))]))
-    if variant == "exact":
-        N[c:] = exact(V[c:])
+    if variant.startswith("exact"):
+        on = np.ones(len(V), bool) if variant == "exact" else band if variant == "exact-near" else ~band
+        on = on & (np.arange(len(V)) >= c)
+        N[on] = exact(V[on])
     if variant == "algebraic":
         import jax.numpy as jnp
 
@@ -215,12 +225,12 @@ def propagated(variant, V, N_c, L, M, lu, Q_fc, c, near, exact=None, F=None, fac
     return N
 
 
-def one_round(variant, target, V, problem, N_c, pattern, rim, near, exact=None, face_patch=None):
+def one_round(variant, target, V, problem, N_c, pattern, rim, near, exact=None, face_patch=None, band=None):
     F, n, c = problem.F, problem.n, len(problem.X_c)
     L, M = laplacian_and_areas(V[F], F, n, pattern)
     Q_ff, Q_fc = fixed_blocks(biharmonic_matrix(L, M), c)
     lu = spl.splu(Q_ff.tocsc())
-    N = propagated(variant, V, N_c, L, M, lu, Q_fc, c, near, exact, F, face_patch)
+    N = propagated(variant, V, N_c, L, M, lu, Q_fc, c, near, exact, F, face_patch, band)
     hvec = np.asarray(mean_curvature_vectors(V, N, F, M, n))
     H = np.asarray(targets_from_hvec(hvec, N, target, rim))
     X = np.vstack([problem.X_c, lu.solve(-(Q_fc @ problem.X_c) - (L @ H)[c:])])
@@ -285,13 +295,15 @@ def rows_for(name, net, distance):
     rim, near = pattern.open_boundary(), near_curves(F, n, c, RINGS)
     rows, exact = [], truth_normals(name)
     angles = angle_rows(name, V0, problem, N_c, pattern, exact)
-    targets = {v: (ROUND_CURVATURE, "signed") if v in VECTOR_VARIANTS else ("signed",) for v in VARIANTS}
+    band = hops_from_curves(F, n, c) <= ORACLE_HOPS
+    targets = {v: (ROUND_CURVATURE, "signed") if v in VECTOR_VARIANTS else
+               (ROUND_CURVATURE,) if v in VECTOR_ONLY else ("signed",) for v in VARIANTS}
     for variant, target in ((v, t) for v in VARIANTS for t in targets[v]):
         V, move = V0, 100 * largest_move(V_star, V0, size)
         for k in range(ROUNDS + 1):
             if k:
                 X = one_round(variant, target, V, problem, N_c, pattern, rim, near, exact,
-                              disc.tessellation.face_patch)
+                              disc.tessellation.face_patch, band)
                 V, move = X, 100 * largest_move(V, X, size)
             d = distance(V)
             rows.append(dict(network=name, variant=variant, target=target, round=k,
