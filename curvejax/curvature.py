@@ -97,7 +97,7 @@ def targets_from_hvec(hvec: jax.Array, N: jax.Array, curvature: str, rim: jax.Ar
     (n,3)`` and unit normals ``N (n,3)``: ``h n*`` with the scalar ``h`` of ``curvature``, and
     ``hvec`` itself on the open-boundary vertices ``rim (n,)`` (everywhere for ``"vector"``)."""
     if curvature == "vector":  # no h: its reverse pass (reductions over the length-3 axis) was
-        return hvec  # most of a refinement round's, for a value that every row drops
+        return hvec  # about half of a refinement round's, for a value that every row drops
     return _targets_from_h(hvec, scalar_curvature(hvec, N, curvature), N, _vector_rows(rim, curvature))
 
 

@@ -77,8 +77,8 @@ from curvejax.solvers import fixed_blocks
 from curvejax.refine import ROUND_CURVATURE, largest_move, network_size, normal_update
 from _experiment import ANALYTIC, arguments, print_rows, with_truth, write_csv
 
-VARIANTS = ("biharmonic", "algebraic", "exact", "exact-near", "exact-far", "gauss", "gauss-far", "gauss-clip", "gauss-ext", "codazzi",
-            "mismatch", "quadric")
+VARIANTS = ("biharmonic", "algebraic", "exact", "exact-near", "exact-far", "gauss", "gauss-far", "gauss-clip",
+            "gauss-ext", "codazzi", "mismatch", "quadric")
 ROUNDS, STEPS, RINGS, PERCENTILE = 6, 3, 2, 5
 #: energy (2)'s target in each round (``options.CURVATURES``): the ``h n*`` that ``refine.py``
 #: took before, for every variant, and its own (formula (1)'s vector) for these: the shipped
@@ -185,7 +185,8 @@ def quadric_normals(V, F, face_patch, N_c, c):
     return np.where(count[:, None] > 0, total / np.maximum(count, 1)[:, None], own)
 
 
-def propagated(variant, V, N_c, L, M, lu, Q_fc, c, near, exact=None, F=None, face_patch=None, band=None):
+def propagated(variant, V, N_c, L, M, lu, Q_fc, c, near, exact=None, F=None, face_patch=None,
+               band=None):
     """``N* (n,3)`` on the surface ``V`` (faces ``F``, their patches ``face_patch``) by
     ``variant`` (module docstring); ``exact``: the truth's normals (:func:`truth_normals`) for
     the ``exact`` variants, ``band (n,)`` the vertices within :data:`ORACLE_HOPS` of the curves."""
