@@ -23,6 +23,17 @@ alone:
   surface short of a target, a better ``N*`` cannot reach it;
 - ``exact-near`` / ``exact-far``: the oracle only within :data:`ORACLE_HOPS` edges of the curves /
   only beyond, ``biharmonic`` elsewhere: where ``N*`` has to be right;
+- ``exact-ring``: the oracle on the ring of free vertices one edge from the curves only, then
+  ``N*`` beyond it propagated from the curves and that ring (``Q_uu N_u = -Q_uk N_k``, ``k`` the
+  curves and the ring): a biharmonic field given the normal's derivative across the curves
+  (Hermite data) as well as its values;
+- ``cross-truth`` / ``cross-nodes``: ``exact-ring`` with the ring's normals from a first-order
+  extension of the curves' instead, ``n_j - S_j (x - x_j)`` (tangential offset) averaged over
+  the ring vertex's curve neighbours ``j``, ``S_j`` the shape operator at ``j``
+  (:func:`curve_shape_operators`). Along a curve its normals give ``S t = -dn/ds``; the
+  curvature across, ``b . S b`` (``b = n x t``), is the truth's (``cross-truth``, an oracle) or,
+  as input alone can give it, interpolated along each segment between its end nodes, where the
+  crossing curves determine ``S`` (``cross-nodes``);
 - ``gauss``: three fixed-point steps of ``Q_ff N_f = -Q_fc N_c + (L_s T)_f`` with
   ``T = (N . Delta N) N``, the normal part of the field's own Laplacian: energy (2)'s form,
   with the field's curvature target taken from itself. A sphere's normal field is then an
@@ -59,7 +70,7 @@ network's size (``refine.network_size``; round 0: the paper's step from ``V*``),
 vertex normals and the input normals at the curve vertices off the open boundary (the normal
 control that the method is for); and
 DIR/refinement_normals_angles.csv: on the paper's surface, the RMS angle between the truth's
-normals and ``N*`` (biharmonic, gauss) or the surface's own vertex normals, by distance from
+normals and ``N*`` (:data:`ANGLE_FIELDS`) or the surface's own vertex normals, by distance from
 the curves in edges (:func:`angle_rows`). ``--quick``: sphere, torus and spot only.
 """
 
@@ -77,17 +88,19 @@ from curvejax.solvers import fixed_blocks
 from curvejax.refine import ROUND_CURVATURE, largest_move, network_size, normal_update
 from _experiment import ANALYTIC, arguments, print_rows, with_truth, write_csv
 
-VARIANTS = ("biharmonic", "algebraic", "exact", "exact-near", "exact-far", "gauss", "gauss-far", "gauss-clip",
-            "gauss-ext", "codazzi", "mismatch", "quadric")
+VARIANTS = ("biharmonic", "algebraic", "exact", "exact-near", "exact-far", "exact-ring", "cross-truth",
+            "cross-nodes", "gauss", "gauss-far", "gauss-clip", "gauss-ext", "codazzi", "mismatch", "quadric")
 ROUNDS, STEPS, RINGS, PERCENTILE = 6, 3, 2, 5
 #: energy (2)'s target in each round (``options.CURVATURES``): the ``h n*`` that ``refine.py``
 #: took before, for every variant, and its own (formula (1)'s vector) for these: the shipped
 #: fields, the oracle, and the two closest to it on the real shapes with ``h n*``
 VECTOR_VARIANTS = ("biharmonic", "algebraic", "exact", "mismatch", "quadric")
 #: variants run with formula (1)'s vector only
-VECTOR_ONLY = ("exact-near", "exact-far")
+VECTOR_ONLY = ("exact-near", "exact-far", "exact-ring", "cross-truth", "cross-nodes")
 #: the band of ``exact-near``, in edges from the curves
 ORACLE_HOPS = 3
+#: the fields whose angles to the truth's normals ``refinement_normals_angles.csv`` holds
+ANGLE_FIELDS = ("biharmonic", "gauss", "exact-ring", "cross-truth", "cross-nodes")
 #: the distances from the curves, in edges, that the angles are binned by
 HOP_BINS = ((0, 0), (1, 1), (2, 2), (3, 5), (6, 10), (11, 10**6))
 
@@ -185,16 +198,117 @@ def quadric_normals(V, F, face_patch, N_c, c):
     return np.where(count[:, None] > 0, total / np.maximum(count, 1)[:, None], own)
 
 
+def _tangent_plane_frame(n):
+    """``(e1, e2)``: an orthonormal basis of the plane normal to the unit ``n (3,)``."""
+    e1 = unit(np.cross(n, [1.0, 0.3, 0.1])[None])[0]
+    return e1, np.cross(n, e1)
+
+
+def _node_operators(res):
+    """``{node vertex: S (3,3)}``: at each node of the resampled network ``res``
+    (``resample.Resampling``), the symmetric tangent-plane ``S`` with ``S t = -dn/ds`` nearest
+    (least squares) for the one-sided differences along every segment that starts or ends
+    there; left out where those tangents do not span the plane."""
+    X, N = res.points, res.normals
+    rows: dict = {}
+    for seg in res.segments:
+        v = seg.vertices
+        for a, b in ((v[0], v[1]), (v[-1], v[-2])):
+            length = np.linalg.norm(X[b] - X[a])
+            rows.setdefault(int(a), []).append(((X[b] - X[a]) / length, (N[b] - N[a]) / length))
+    S = {}
+    for k, pairs in rows.items():
+        e1, e2 = _tangent_plane_frame(N[k])
+        A, y = [], []
+        for t, dn in pairs:
+            a, b = t @ e1, t @ e2
+            A += [[a, b, 0.0], [0.0, a, b]]  # S = [[p, q], [q, r]] in (e1, e2)
+            y += [-dn @ e1, -dn @ e2]
+        if np.linalg.matrix_rank(np.array(A)) == 3:
+            p, q, r = np.linalg.lstsq(np.array(A), np.array(y), rcond=None)[0]
+            E = np.stack([e1, e2], 1)
+            S[k] = E @ np.array([[p, q], [q, r]]) @ E.T
+    return S
+
+
+def curve_shape_operators(res, exact=None):
+    """``S (c,3,3)``: a shape operator at each curve vertex of ``res`` (``resample.Resampling``),
+    ``S t = -dn/ds`` along its segment (central differences of the curve's normals), in the
+    frame ``(t, b = n x t)``; the cross curvature ``b . S b`` from the truth's normals
+    ``exact`` (central differences half a spacing across), or, with ``exact`` None, interpolated
+    in arc length between the segment's end nodes, whose ``S`` the crossing curves give
+    (:func:`_node_operators`; ``b . S t`` where only one end has one, ``t . S t``, the curvature
+    along, where neither). Nodes take their own ``S`` (zero where undetermined)."""
+    X, N = res.points, res.normals
+    nodes = _node_operators(res)
+    S = np.zeros((len(X), 3, 3))
+    for k, node in nodes.items():
+        S[k] = node
+    for seg in res.segments:
+        v = seg.vertices
+        if len(v) < 3:
+            continue
+        i = v[1:-1]
+        d = X[v[2:]] - X[v[:-2]]
+        t = unit(d - np.sum(d * N[i], 1, keepdims=True) * N[i])
+        b = np.cross(N[i], t)
+        dn = (N[v[2:]] - N[v[:-2]]) / np.linalg.norm(d, axis=1, keepdims=True)
+        along, twist = -np.sum(dn * t, 1), -np.sum(dn * b, 1)
+        if exact is not None:
+            h = 0.5 * res.spacing
+            cross = -np.sum((exact(X[i] + h * b) - exact(X[i] - h * b)) * b, 1) / (2 * h)
+        else:
+            ends = []
+            for node, nxt in ((v[0], v[1]), (v[-1], v[-2])):
+                if int(node) in nodes:
+                    e = unit(np.cross(N[node], X[nxt] - X[node])[None])[0]
+                    ends.append(e @ nodes[int(node)] @ e)
+                else:
+                    ends.append(np.nan)
+            arc = np.cumsum(np.linalg.norm(np.diff(X[v], axis=0), axis=1))
+            w = arc[:-1] / arc[-1]
+            r0, r1 = ends
+            r0, r1 = (r1, r1) if np.isnan(r0) else (r0, r0) if np.isnan(r1) else (r0, r1)
+            cross = along if np.isnan(r0) else (1 - w) * r0 + w * r1
+        frame = np.stack([t, b], 2)  # (k,3,2)
+        S2 = np.stack([np.stack([along, twist], 1), np.stack([twist, cross], 1)], 1)
+        S[i] = frame @ S2 @ frame.transpose(0, 2, 1)
+    return S
+
+
+def first_order_ring(V, F, c, N_c, S, ring):
+    """``(r,3)``: unit normals at the vertices ``ring (n,)`` (free, each next to a curve
+    vertex): the mean over the curve neighbours ``j`` of ``n_j - S_j (x - x_j)``, the offset
+    made tangent to ``n_j``, each normalised; ``S (c,3,3)`` as :func:`curve_shape_operators`."""
+    E = np.vstack([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    E = np.unique(np.vstack([E, E[:, ::-1]]), axis=0)
+    i, j = E[(E[:, 1] < c) & ring[E[:, 0]]].T
+    d = V[i] - V[j]
+    d -= np.sum(d * N_c[j], 1, keepdims=True) * N_c[j]
+    total = np.zeros_like(V)
+    np.add.at(total, i, unit(N_c[j] - np.einsum("kab,kb->ka", S[j], d)))
+    return unit(total[ring])
+
+
 def propagated(variant, V, N_c, L, M, lu, Q_fc, c, near, exact=None, F=None, face_patch=None,
-               band=None):
+               hops=None, cross=None):
     """``N* (n,3)`` on the surface ``V`` (faces ``F``, their patches ``face_patch``) by
     ``variant`` (module docstring); ``exact``: the truth's normals (:func:`truth_normals`) for
-    the ``exact`` variants, ``band (n,)`` the vertices within :data:`ORACLE_HOPS` of the curves."""
+    the ``exact`` variants, ``hops (n,)`` each vertex's distance in edges from the curves
+    (:func:`hops_from_curves`), ``cross``: ``{variant: S (c,3,3)}`` for the ``cross`` ones
+    (:func:`curve_shape_operators`)."""
     N = unit(np.vstack([N_c, lu.solve(-(Q_fc @ N_c))]))
-    if variant.startswith("exact"):
+    if variant in ("exact", "exact-near", "exact-far"):
+        band = hops <= ORACLE_HOPS
         on = np.ones(len(V), bool) if variant == "exact" else band if variant == "exact-near" else ~band
         on = on & (np.arange(len(V)) >= c)
         N[on] = exact(V[on])
+    if variant in ("exact-ring", "cross-truth", "cross-nodes"):
+        ring = hops == 1
+        N[ring] = exact(V[ring]) if variant == "exact-ring" else first_order_ring(V, F, c, N_c, cross[variant], ring)
+        Q, known = sp.csr_matrix(biharmonic_matrix(L, M)), hops <= 1
+        N[~known] = spl.splu(Q[~known][:, ~known].tocsc()).solve(-(Q[~known][:, known] @ N[known]))
+        N = unit(N)
     if variant == "algebraic":
         import jax.numpy as jnp
 
@@ -226,12 +340,13 @@ def propagated(variant, V, N_c, L, M, lu, Q_fc, c, near, exact=None, F=None, fac
     return N
 
 
-def one_round(variant, target, V, problem, N_c, pattern, rim, near, exact=None, face_patch=None, band=None):
+def one_round(variant, target, V, problem, N_c, pattern, rim, near, exact=None, face_patch=None, hops=None,
+              cross=None):
     F, n, c = problem.F, problem.n, len(problem.X_c)
     L, M = laplacian_and_areas(V[F], F, n, pattern)
     Q_ff, Q_fc = fixed_blocks(biharmonic_matrix(L, M), c)
     lu = spl.splu(Q_ff.tocsc())
-    N = propagated(variant, V, N_c, L, M, lu, Q_fc, c, near, exact, F, face_patch, band)
+    N = propagated(variant, V, N_c, L, M, lu, Q_fc, c, near, exact, F, face_patch, hops, cross)
     hvec = np.asarray(mean_curvature_vectors(V, N, F, M, n))
     H = np.asarray(targets_from_hvec(hvec, N, target, rim))
     X = np.vstack([problem.X_c, lu.solve(-(Q_fc @ problem.X_c) - (L @ H)[c:])])
@@ -249,19 +364,20 @@ def hops_from_curves(F, n, c):
     return hops
 
 
-def angle_rows(name, V, problem, N_c, pattern, exact):
+def angle_rows(name, V, problem, N_c, pattern, exact, cross):
     """On the paper's surface ``V``: the RMS angle (degrees) between the truth's normals and
-    ``N*`` (``biharmonic``, ``gauss``) and the surface's own vertex normals (``surface``), by
-    distance from the curves in edges (:data:`HOP_BINS`)."""
+    ``N*`` (:data:`ANGLE_FIELDS`; ``cross`` as for :func:`propagated`) and the surface's own
+    vertex normals (``surface``), by distance from the curves in edges (:data:`HOP_BINS`)."""
     from curvejax.geometry import vertex_normals
 
     F, n, c = problem.F, problem.n, len(problem.X_c)
     L, M = laplacian_and_areas(V[F], F, n, pattern)
     Q_ff, Q_fc = fixed_blocks(biharmonic_matrix(L, M), c)
     lu = spl.splu(Q_ff.tocsc())
-    fields = {v: propagated(v, V, N_c, L, M, lu, Q_fc, c, None) for v in ("biharmonic", "gauss")}
+    hops = hops_from_curves(F, n, c)
+    fields = {v: propagated(v, V, N_c, L, M, lu, Q_fc, c, None, exact, F, None, hops, cross) for v in ANGLE_FIELDS}
     fields["surface"] = vertex_normals(V, F)
-    truth, hops = exact(V), hops_from_curves(F, n, c)
+    truth = exact(V)
     rows = []
     for field, N in fields.items():
         a = np.degrees(np.arccos(np.clip(np.sum(N * truth, 1), -1.0, 1.0)))
@@ -295,8 +411,10 @@ def rows_for(name, net, distance):
     pattern = LaplacianPattern.of(F, n)
     rim, near = pattern.open_boundary(), near_curves(F, n, c, RINGS)
     rows, exact = [], truth_normals(name)
-    angles = angle_rows(name, V0, problem, N_c, pattern, exact)
-    band = hops_from_curves(F, n, c) <= ORACLE_HOPS
+    cross = {"cross-truth": curve_shape_operators(disc.resampling, exact),
+             "cross-nodes": curve_shape_operators(disc.resampling)}
+    angles = angle_rows(name, V0, problem, N_c, pattern, exact, cross)
+    hops = hops_from_curves(F, n, c)
     targets = {v: (ROUND_CURVATURE, "signed") if v in VECTOR_VARIANTS else
                (ROUND_CURVATURE,) if v in VECTOR_ONLY else ("signed",) for v in VARIANTS}
     for variant, target in ((v, t) for v in VARIANTS for t in targets[v]):
@@ -304,7 +422,7 @@ def rows_for(name, net, distance):
         for k in range(ROUNDS + 1):
             if k:
                 X = one_round(variant, target, V, problem, N_c, pattern, rim, near, exact,
-                              disc.tessellation.face_patch, band)
+                              disc.tessellation.face_patch, hops, cross)
                 V, move = X, 100 * largest_move(V, X, size)
             d = distance(V)
             rows.append(dict(network=name, variant=variant, target=target, round=k,
