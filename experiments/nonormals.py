@@ -13,8 +13,12 @@ between the inferred and the true normals (mean and max, degrees, up to one glob
 leaves the surface unchanged) and the distance from the surface's vertices to the truth in %
 of the truth's bounding-box diagonal (RMS), against the surface from the true normals and the
 biharmonic surface (which needs none); ``vs_biharmonic`` = biharmonic RMS / this RMS (target
->= 1.5), ``vs_true`` = this RMS / true-normals RMS (target <= 1.5). All at twice the median
-input spacing (the optimisation runs the map and its gradient once per step).
+>= 1.5), ``vs_true`` = this RMS / true-normals RMS (target <= 1.5). That RMS is of the
+differentiable map made for the true normals (``normals_to_vertices``: the rounds that
+``surface`` takes for them); ``surface_rms`` is of ``surface()`` given the inferred normals
+(the command line's path: its rounds decided for them) and ``one_shot_rms`` of the paper's
+surface from them (``refine=0``). All at twice the median input spacing (the optimisation runs
+the map and its gradient once per step).
 
 **Figure** (DIR/nonormals.png): those RMS distances per network, and the mean angle errors.
 ``--quick``: the sphere, spot and the lilium, two objectives, 15 steps.
@@ -69,20 +73,24 @@ def network_rows(name, net, distance, objectives, steps) -> list[dict]:
             r = infer_normals(net, objective, steps=steps, fn=fn)
         a = angles(r.normals, net.normals)
         d = rms(distance(np.asarray(fn(r.normals))))
+        seconds = time.perf_counter() - t
+        given = net.with_normals(r.normals)
         rows.append(dict(**base, normals=objective, steps=r.steps, angle_mean=float(a.mean()),
                          angle_max=float(a.max()), rms=d, vs_biharmonic=bih_rms / d, vs_true=d / true_rms,
-                         seconds=time.perf_counter() - t))
+                         surface_rms=rms(distance(curvejax.surface(given, spacing=h).vertices)),
+                         one_shot_rms=rms(distance(curvejax.surface(given, spacing=h, refine=0).vertices)),
+                         seconds=seconds))
     return rows
 
 
 def markdown(rows) -> str:
     head = ("| network | normals | steps | angle mean | angle max | RMS % | true normals RMS % | "
-            "biharmonic RMS % | biharmonic / this | this / true |\n"
-            "|---|---|---|---|---|---|---|---|---|---|\n")
+            "biharmonic RMS % | biharmonic / this | this / true | surface() RMS % | one-shot RMS % |\n"
+            "|---|---|---|---|---|---|---|---|---|---|---|---|\n")
     return head + "".join(
         f"| {r['network']} | {r['normals']} | {r['steps']} | {r['angle_mean']:.2f} | {r['angle_max']:.1f} | "
         f"{r['rms']:.4f} | {r['true_rms']:.4f} | {r['biharmonic_rms']:.4f} | {r['vs_biharmonic']:.2f}x | "
-        f"{r['vs_true']:.2f}x |\n" for r in rows)
+        f"{r['vs_true']:.2f}x | {r['surface_rms']:.4f} | {r['one_shot_rms']:.4f} |\n" for r in rows)
 
 
 def figure(rows, path):
