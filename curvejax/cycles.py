@@ -74,6 +74,7 @@ def find_cycles(rs: Resampling) -> Cycles:
     degree = np.bincount(node_of, minlength=rs.n_nodes)[node_of]
     rank = np.arange(n_he) - first
     _check_unambiguous(rs, segs, order, angle[order], node_of, first, degree, rank)
+    touching = _touching_crossing(segs, order, angle[order], node_of, first, degree, rank)
 
     # prev_ccw[h]: the outgoing half-edge just before h around h's origin.
     prev_ccw = np.empty(n_he, dtype=np.int64)
@@ -84,7 +85,7 @@ def find_cycles(rs: Resampling) -> Cycles:
     halfedges = _orbits(nxt, _canonical_order(segs))
     _check_spacing(rs, segs, halfedges)
     halfedges = _drop_outer_boundary(rs, segs, halfedges)
-    _check_usage(rs, segs, halfedges)
+    _check_usage(rs, segs, halfedges, touching)
     loops = tuple(_loop_vertices(segs, c) for c in halfedges)
     return Cycles(tuple(halfedges), loops, rs.n_nodes, len(segs))
 
@@ -104,6 +105,26 @@ def _check_unambiguous(rs, segs, order, angle, node_of, first, degree, rank):
             "ambiguous; make the curves cross at an angle, or check the node's normal",
             point=rs.node_points[node_of[i]]
         )
+
+
+def _touching_crossing(segs, order, angle, node_of, first, degree, rank):
+    """The first node where exactly two curves meet, each passing through it (two half-edges
+    each), whose half-edges do not alternate between the curves counter-clockwise, as two
+    crossing curves' do: ``(node, curve, other curve, degrees)``, the last the smallest angle
+    between a half-edge of one and the next of the other; None if there is none. Two curves
+    that touch without crossing leave a node so, and so do crossing curves whose directions
+    there, from their samples, are off by more than the angle between them."""
+    curve = np.array([segs[h // 2].curve for h in order])
+    for i in np.flatnonzero((rank == 0) & (degree == 4)):
+        at = curve[i:i + 4]
+        names = np.unique(at)
+        if len(names) != 2 or (at == names[0]).sum() != 2 or (at != np.roll(at, 1)).all():
+            continue
+        a = angle[i:i + 4]
+        gaps = np.diff(np.append(a, a[0] + 2 * np.pi))
+        between = gaps[at != np.roll(at, -1)]
+        return int(node_of[i]), int(names[0]), int(names[1]), float(np.degrees(between.min()))
+    return None
 
 
 def _canonical_order(segs) -> np.ndarray:
@@ -178,12 +199,27 @@ def _drop_outer_boundary(rs, segs, cycles):
     return keep
 
 
-def _check_usage(rs, segs, cycles):
+def _check_usage(rs, segs, cycles, touching=None):
+    """Every interior segment on two patches, a boundary one on one; ``touching``
+    (:func:`_touching_crossing`), where two curves' order around a node says they touch, is
+    named as the likely cause when a segment has the same patch on both sides."""
     uses = np.zeros(len(segs), dtype=np.int64)
     for ci, c in enumerate(cycles):
         s, k = np.unique(np.asarray(c) // 2, return_counts=True)
         if (k > 1).any():
             bad = segs[s[k > 1][0]]
+            if touching is not None:
+                node, a, b, gap = touching
+                raise NetworkError(
+                    f"a segment of curve {bad.curve} (between nodes {rs.node_points[bad.start]} and "
+                    f"{rs.node_points[bad.end]}) has the same patch on both sides, so that patch is "
+                    f"not a disc: at node {rs.node_points[node]} curves {a} and {b} leave in the order "
+                    "of two curves that touch, not cross (one's two directions there lie on the same "
+                    f"side of the other's, {gap:.2g} degrees from it). If they cross there, give them "
+                    "more samples near the node (their directions come from the samples) or make "
+                    "them cross at a wider angle",
+                    curve=bad.curve, point=int(rs.node_points[node])
+                )
             raise NetworkError(
                 f"a segment of curve {bad.curve} (between nodes {rs.node_points[bad.start]} and "
                 f"{rs.node_points[bad.end]}) has the same patch on both sides, so that patch is not "

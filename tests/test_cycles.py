@@ -261,3 +261,27 @@ def test_cycles_do_not_depend_on_curve_order_or_direction(request, name):
         starts = [rs.node_points[rs.segments[h // 2].start if h % 2 == 0 else rs.segments[h // 2].end]
                   for h in he]
         assert starts[0] == min(starts)
+
+
+def test_a_crossing_whose_order_says_the_curves_touch_is_named():
+    """The bunny cut by five planes a side: sections 6 and 11 cross at node 80 at a shallow angle,
+    and section 11 leaves the node bent by its samples, so that its two directions lie on the same
+    side of section 6's (3.7 degrees from one of them) and the order around the node is that of
+    two curves that touch. The patches traced from it are not discs, and the error says where."""
+    pytest.importorskip("pymeshlab")
+    V, F = ex._sample_mesh("bunny")
+    lo, hi = V.min(0), V.max(0)
+    at = [(i + 0.5) / 5 - 0.011 for i in range(5)]
+    planes = ex.axis_planes(**{a: lo[i] + np.array(at) * (hi[i] - lo[i]) for i, a in enumerate("xyz")})
+    net, _ = ex.section_network(V, F, planes, ex._area_normals(V, F), every=3, name="bunny")
+    with pytest.raises(NetworkError, match=r"has the same patch on both sides, so that patch is not a disc: "
+                                           r"at node 80 curves 6 and 11 leave in the order of two curves that "
+                                           r"touch, not cross .* 3\.7 degrees") as raised:
+        traced(net, net.median_spacing())
+    assert raised.value.point == 80
+
+
+def test_a_bridge_is_not_taken_for_touching_curves():
+    with pytest.raises(NetworkError, match=r"has the same patch on both sides") as raised:
+        traced(bridged_squares(), 0.1)
+    assert "touch" not in str(raised.value)
