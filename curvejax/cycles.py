@@ -74,7 +74,7 @@ def find_cycles(rs: Resampling) -> Cycles:
     degree = np.bincount(node_of, minlength=rs.n_nodes)[node_of]
     rank = np.arange(n_he) - first
     _check_unambiguous(rs, segs, order, angle[order], node_of, first, degree, rank)
-    touching = _touching_crossing(segs, order, angle[order], node_of, first, degree, rank)
+    touching = _touching_crossing(segs, order, angle[order], node_of, degree, rank)
 
     # prev_ccw[h]: the outgoing half-edge just before h around h's origin.
     prev_ccw = np.empty(n_he, dtype=np.int64)
@@ -107,7 +107,7 @@ def _check_unambiguous(rs, segs, order, angle, node_of, first, degree, rank):
         )
 
 
-def _touching_crossing(segs, order, angle, node_of, first, degree, rank):
+def _touching_crossing(segs, order, angle, node_of, degree, rank):
     """The first node where exactly two curves meet, each passing through it (two half-edges
     each), whose half-edges do not alternate between the curves counter-clockwise, as two
     crossing curves' do: ``(node, curve, other curve, degrees)``, the last the smallest angle
@@ -208,24 +208,21 @@ def _check_usage(rs, segs, cycles, touching=None):
         s, k = np.unique(np.asarray(c) // 2, return_counts=True)
         if (k > 1).any():
             bad = segs[s[k > 1][0]]
+            what = (f"a segment of curve {bad.curve} (between nodes {rs.node_points[bad.start]} and "
+                    f"{rs.node_points[bad.end]}) has the same patch on both sides, so that patch is not "
+                    "a disc")
             if touching is not None:
                 node, a, b, gap = touching
                 raise NetworkError(
-                    f"a segment of curve {bad.curve} (between nodes {rs.node_points[bad.start]} and "
-                    f"{rs.node_points[bad.end]}) has the same patch on both sides, so that patch is "
-                    f"not a disc: at node {rs.node_points[node]} curves {a} and {b} leave in the order "
-                    "of two curves that touch, not cross (one's two directions there lie on the same "
-                    f"side of the other's, {gap:.2g} degrees from it). If they cross there, give them "
-                    "more samples near the node (their directions come from the samples) or make "
-                    "them cross at a wider angle",
+                    f"{what}: at node {rs.node_points[node]} curves {a} and {b} leave in the order of "
+                    "two curves that touch, not cross (one's two directions there lie on the same side "
+                    f"of the other's, {gap:.2g} degrees from it). If they cross there, give them more "
+                    "samples near the node (their directions come from the samples) or make them "
+                    "cross at a wider angle",
                     curve=bad.curve, point=int(rs.node_points[node])
                 )
-            raise NetworkError(
-                f"a segment of curve {bad.curve} (between nodes {rs.node_points[bad.start]} and "
-                f"{rs.node_points[bad.end]}) has the same patch on both sides, so that patch is not "
-                "a disc; the curve dangles into a patch or bridges two parts: connect or remove it",
-                curve=bad.curve
-            )
+            raise NetworkError(f"{what}; the curve dangles into a patch or bridges two parts: connect or "
+                               "remove it", curve=bad.curve)
         uses[s] += 1
     for s, seg in enumerate(segs):
         want = 1 if seg.boundary else 2
