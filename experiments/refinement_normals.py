@@ -81,6 +81,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spl
 
 from curvejax.curvature import mean_curvature_vectors, targets_from_hvec
+from curvejax.geometry import tangent_basis
 from curvejax.operators import LaplacianPattern, laplacian_and_areas
 from curvejax.model import Problem, build_model, discretize, evaluate
 from curvejax.propagate import biharmonic_matrix
@@ -198,12 +199,6 @@ def quadric_normals(V, F, face_patch, N_c, c):
     return np.where(count[:, None] > 0, total / np.maximum(count, 1)[:, None], own)
 
 
-def _tangent_plane_frame(n):
-    """``(e1, e2)``: an orthonormal basis of the plane normal to the unit ``n (3,)``."""
-    e1 = unit(np.cross(n, [1.0, 0.3, 0.1])[None])[0]
-    return e1, np.cross(n, e1)
-
-
 def _node_operators(res):
     """``{node vertex: S (3,3)}``: at each node of the resampled network ``res``
     (``resample.Resampling``), the symmetric tangent-plane ``S`` with ``S t = -dn/ds`` nearest
@@ -218,7 +213,7 @@ def _node_operators(res):
             rows.setdefault(int(a), []).append(((X[b] - X[a]) / length, (N[b] - N[a]) / length))
     S = {}
     for k, pairs in rows.items():
-        e1, e2 = _tangent_plane_frame(N[k])
+        e1, e2 = (e[0] for e in tangent_basis(N[k]))
         A, y = [], []
         for t, dn in pairs:
             a, b = t @ e1, t @ e2
@@ -237,8 +232,8 @@ def curve_shape_operators(res, exact=None):
     frame ``(t, b = n x t)``; the cross curvature ``b . S b`` from the truth's normals
     ``exact`` (central differences half a spacing across), or, with ``exact`` None, interpolated
     in arc length between the segment's end nodes, whose ``S`` the crossing curves give
-    (:func:`_node_operators`; ``b . S t`` where only one end has one, ``t . S t``, the curvature
-    along, where neither). Nodes take their own ``S`` (zero where undetermined)."""
+    (:func:`_node_operators`; the other end's value where only one end has one, ``t . S t``,
+    the curvature along, where neither). Nodes take their own ``S`` (zero where undetermined)."""
     X, N = res.points, res.normals
     nodes = _node_operators(res)
     S = np.zeros((len(X), 3, 3))
@@ -305,7 +300,8 @@ def propagated(variant, V, N_c, L, M, lu, Q_fc, c, near, exact=None, F=None, fac
         N[on] = exact(V[on])
     if variant in ("exact-ring", "cross-truth", "cross-nodes"):
         ring = hops == 1
-        N[ring] = exact(V[ring]) if variant == "exact-ring" else first_order_ring(V, F, c, N_c, cross[variant], ring)
+        N[ring] = (exact(V[ring]) if variant == "exact-ring"
+                   else first_order_ring(V, F, c, N_c, cross[variant], ring))
         Q, known = sp.csr_matrix(biharmonic_matrix(L, M)), hops <= 1
         N[~known] = spl.splu(Q[~known][:, ~known].tocsc()).solve(-(Q[~known][:, known] @ N[known]))
         N = unit(N)
@@ -364,18 +360,19 @@ def hops_from_curves(F, n, c):
     return hops
 
 
-def angle_rows(name, V, problem, N_c, pattern, exact, cross):
+def angle_rows(name, V, problem, N_c, pattern, exact, hops, cross):
     """On the paper's surface ``V``: the RMS angle (degrees) between the truth's normals and
-    ``N*`` (:data:`ANGLE_FIELDS`; ``cross`` as for :func:`propagated`) and the surface's own
-    vertex normals (``surface``), by distance from the curves in edges (:data:`HOP_BINS`)."""
+    ``N*`` (:data:`ANGLE_FIELDS`; ``hops`` and ``cross`` as for :func:`propagated`) and the
+    surface's own vertex normals (``surface``), by distance from the curves in edges
+    (:data:`HOP_BINS`)."""
     from curvejax.geometry import vertex_normals
 
     F, n, c = problem.F, problem.n, len(problem.X_c)
     L, M = laplacian_and_areas(V[F], F, n, pattern)
     Q_ff, Q_fc = fixed_blocks(biharmonic_matrix(L, M), c)
     lu = spl.splu(Q_ff.tocsc())
-    hops = hops_from_curves(F, n, c)
-    fields = {v: propagated(v, V, N_c, L, M, lu, Q_fc, c, None, exact, F, None, hops, cross) for v in ANGLE_FIELDS}
+    fields = {v: propagated(v, V, N_c, L, M, lu, Q_fc, c, None, exact, F, None, hops, cross)
+              for v in ANGLE_FIELDS}
     fields["surface"] = vertex_normals(V, F)
     truth = exact(V)
     rows = []
@@ -413,8 +410,8 @@ def rows_for(name, net, distance):
     rows, exact = [], truth_normals(name)
     cross = {"cross-truth": curve_shape_operators(disc.resampling, exact),
              "cross-nodes": curve_shape_operators(disc.resampling)}
-    angles = angle_rows(name, V0, problem, N_c, pattern, exact, cross)
     hops = hops_from_curves(F, n, c)
+    angles = angle_rows(name, V0, problem, N_c, pattern, exact, hops, cross)
     targets = {v: (ROUND_CURVATURE, "signed") if v in VECTOR_VARIANTS else
                (ROUND_CURVATURE,) if v in VECTOR_ONLY else ("signed",) for v in VARIANTS}
     for variant, target in ((v, t) for v in VARIANTS for t in targets[v]):
