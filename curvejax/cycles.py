@@ -2,7 +2,7 @@
 
 Every segment gives two *half-edges*, one each way; half-edge ``2s`` runs along segment ``s``
 from its start node to its end node, ``2s + 1`` back. At each node the outgoing half-edges are
-sorted counter-clockwise around the node's normal. A cycle is traced with its patch on the left,
+sorted counter-clockwise around the node's normal, each by the direction of its first edge. A cycle is traced with its patch on the left,
 seen from the normals: arriving at a node along ``h``, the next half-edge is the one just before
 ``twin(h)`` in that counter-clockwise order. Each half-edge lies on exactly one cycle, so every
 interior segment is used twice, once each way.
@@ -53,7 +53,13 @@ def find_cycles(rs: Resampling) -> Cycles:
     segs = rs.segments
     n_he = 2 * len(segs)
     origin = np.array([[s.start, s.end] for s in segs]).ravel()
-    leaving = np.array([[s.start_tangent, s.end_tangent] for s in segs]).reshape(n_he, 3)
+    # A half-edge leaves its node along its first edge, the side of the patches' loops there. The
+    # spline's derivative at the node can point elsewhere: where an input sample sits just off
+    # the node, it follows that one short step (up to 71 degrees from the first edge on a bunny's
+    # plane sections), and two crossing curves then come out in the order of curves that touch.
+    leaving = np.array([[rs.points[s.vertices[1]] - rs.points[s.start],
+                         rs.points[s.vertices[-2]] - rs.points[s.end]] for s in segs]).reshape(n_he, 3)
+    leaving /= np.linalg.norm(leaving, axis=1, keepdims=True)
 
     # Counter-clockwise order of the outgoing half-edges around each node's normal.
     n = rs.normals[origin]
@@ -216,9 +222,9 @@ def _check_usage(rs, segs, cycles, touching=None):
                 raise NetworkError(
                     f"{what}: at node {rs.node_points[node]} curves {a} and {b} leave in the order of "
                     "two curves that touch, not cross (one's two directions there lie on the same side "
-                    f"of the other's, {gap:.2g} degrees from it). If they cross there, give them more "
-                    "samples near the node (their directions come from the samples) or make them "
-                    "cross at a wider angle",
+                    f"of the other's, {gap:.2g} degrees from it). If they cross there, check their "
+                    "samples near the node (each leaves it along its first edge at this spacing, "
+                    f"{rs.spacing:.3g}), use a larger spacing, or make them cross at a wider angle",
                     curve=bad.curve, point=int(rs.node_points[node])
                 )
             raise NetworkError(f"{what}; the curve dangles into a patch or bridges two parts: connect or "

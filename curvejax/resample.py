@@ -49,8 +49,6 @@ class Segment:
     samples: np.ndarray
     vertices: np.ndarray
     boundary: bool
-    start_tangent: np.ndarray
-    end_tangent: np.ndarray
     length: float
 
     @property
@@ -117,7 +115,7 @@ def resample(net: CurveNetwork, spacing: float) -> Resampling:
     count = len(nodes)
     segments = []
     for (ci, curve, samples), spline in zip(runs, splines):
-        W, tangents = _segment_resampling(spline, spacing, _is_loop(samples))
+        W = _segment_resampling(spline, spacing, _is_loop(samples))
         inner = np.arange(count, count + len(W) - 2)
         count += len(inner)
         r, c = np.nonzero(W[1:-1])
@@ -125,7 +123,7 @@ def resample(net: CurveNetwork, spacing: float) -> Resampling:
         cols.append(samples[c])
         vals.append(W[1:-1][r, c])
         vertices = np.concatenate([[node_vid[samples[0]]], inner, [node_vid[samples[-1]]]])
-        segments.append(Segment(ci, samples, vertices, curve.boundary, *tangents, float(spline.arc[-1])))
+        segments.append(Segment(ci, samples, vertices, curve.boundary, float(spline.arc[-1])))
     S = sp.csr_matrix(
         (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
         shape=(count, len(net.points)),
@@ -153,12 +151,11 @@ def _split_at_nodes(indices: np.ndarray, closed: bool, is_node: np.ndarray) -> l
 
 class _Spline(NamedTuple):
     """A segment's cubic spline: chord-length parameters ``t (k,)`` of its samples, ``basis``
-    the spline of each sample's indicator (the curve's spline is ``basis @ X``), derivative
-    ``speed``, and arc length ``arc (f,)`` at the parameters ``fine``."""
+    the spline of each sample's indicator (the curve's spline is ``basis @ X``), and arc length
+    ``arc (f,)`` at the parameters ``fine``."""
 
     t: np.ndarray
     basis: CubicSpline
-    speed: PPoly
     fine: np.ndarray
     arc: np.ndarray
 
@@ -177,7 +174,7 @@ def _segment_spline(X: np.ndarray, loop: bool) -> _Spline:
     fine = np.append((t[:-1, None] + np.diff(t)[:, None] * steps).ravel(), t[-1])
     v = np.linalg.norm(speed(fine), axis=1)
     arc = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(fine))])
-    return _Spline(t, basis, speed, fine, arc)
+    return _Spline(t, basis, fine, arc)
 
 
 def round_up(x: float, digits: int = 3) -> str:
@@ -204,8 +201,7 @@ def _check_stretch(ci: int, samples: np.ndarray, spline: _Spline):
 def _segment_resampling(spline: _Spline, spacing: float, loop: bool):
     """Resampling weights ``W (r,k)`` of one segment with ``k`` input samples ``X (k,3)``.
 
-    ``W @ X`` are the resampled points, first and last rows exactly the end nodes. Returns also
-    the unit tangents pointing into the segment at its two ends.
+    ``W @ X`` are the resampled points, first and last rows exactly the end nodes.
     """
     t, arc = spline.t, spline.arc
     n_int = max(MIN_LOOP_INTERVALS if loop else MIN_INTERVALS, int(round(arc[-1] / spacing)))
@@ -216,5 +212,4 @@ def _segment_resampling(spline: _Spline, spacing: float, loop: bool):
     W = spline.basis(t_out)
     W[0], W[-1] = 0.0, 0.0
     W[0, 0] = W[-1, -1] = 1.0  # the nodes exactly, not to rounding
-    d0, d1 = spline.speed(t[0]), -spline.speed(t[-1])
-    return W, (d0 / np.linalg.norm(d0), d1 / np.linalg.norm(d1))
+    return W

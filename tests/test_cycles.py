@@ -183,8 +183,15 @@ def test_bridge_between_two_loops_has_the_same_patch_on_both_sides():
 
 @pytest.mark.parametrize("tilt", [0.0, 0.2])
 def test_curves_leaving_in_the_same_direction_are_ambiguous(tilt):
+    """The lens's two curves leave A along +x or 0.2 degrees apart. Each leaves along its first
+    edge, which the curve's curvature turns by about half the spacing in radians: at spacing
+    0.005 the two are 0.11 and 0.31 degrees apart, under ``MIN_NODE_ANGLE``; at 0.05, 1.37 and
+    1.56 degrees, the lens's corner at this spacing, and it is traced as the lens."""
     with pytest.raises(NetworkError, match=r"at node 0, curves [01] and [01] leave in the same direction .*ambiguous"):
-        traced(lens(tilt), 0.05)
+        traced(lens(tilt), 0.005)
+    rs, cyc = traced(lens(tilt), 0.05)
+    check_halfedge_usage(rs, cyc)
+    assert [len(h) for h in cyc.halfedges] == [2, 2]
 
 
 def test_curves_leaving_apart_make_a_lens_with_two_faces():
@@ -203,7 +210,9 @@ def test_curve_along_the_node_normal():
     net = lens(5.0)
     rs = resample(net, 0.05)
     N = net.normals.copy()
-    N[0] = rs.segments[0].start_tangent  # curve 0 leaves A along A's normal; n.n' = 0 is no flip
+    s = rs.segments[0]
+    first_edge = rs.points[s.vertices[1]] - rs.points[s.start]
+    N[0] = first_edge / np.linalg.norm(first_edge)  # curve 0 leaves A along A's normal; n.n' = 0 is no flip
     with pytest.raises(NetworkError, match=r"curve 0 leaves node 0 along the node's normal"):
         traced(net.with_normals(N), 0.05)
 
@@ -263,22 +272,67 @@ def test_cycles_do_not_depend_on_curve_order_or_direction(request, name):
         assert starts[0] == min(starts)
 
 
+def kinked_cross(after):
+    """The square [0,2]^2 (a boundary loop, point 0 at the origin) split into four patches by
+    the lines x = 1 (curve 1) and y = 1 (curve 2), which cross at node 89, (1, 1); curve 2's
+    first sample after the node is ``after`` (2,) instead of (1.1, 1)."""
+    s = np.linspace(0, 2, 21)[:-1]
+    ring = np.concatenate([np.c_[s, 0 * s], np.c_[2 + 0 * s, s], np.c_[2 - s, 2 + 0 * s], np.c_[0 * s, 2 - s]])
+    t = np.linspace(0, 2, 21)[1:-1]
+    n = len(ring)  # 80; (1,0), (2,1), (1,2), (0,1) are ring points 10, 30, 50, 70
+    horizontal = np.concatenate([np.c_[t[:9], 1 + 0 * t[:9]], [after], np.c_[t[11:], 1 + 0 * t[11:]]])
+    P = np.concatenate([ring, np.c_[1 + 0 * t, t], horizontal])
+    P = np.c_[P, 0 * P[:, 0]]
+    centre, h = n + 9, n + 19
+    curves = [Curve(np.r_[np.arange(n), 0], boundary=True), Curve(np.r_[10, np.arange(n, n + 19), 50]),
+              Curve(np.r_[70, np.arange(h, h + 9), centre, np.arange(h + 9, h + 18), 30])]
+    return CurveNetwork(P, np.tile([0.0, 0.0, 1.0], (len(P), 1)), curves)
+
+
+def test_a_sample_just_past_a_crossing_does_not_turn_its_direction():
+    """Curve 2's first sample after the node 0.001 from it and back over curve 1 (116 degrees
+    from +x): a spline's derivative at the node follows that step, and curve 2 would leave on
+    curve 1's far side, in the order of touching curves. Its first edge at the spacing does
+    not, and the cycles are the straight cross's."""
+    straight = traced(kinked_cross([1.05, 1.0]), 0.1)[1]
+    for spacing in (0.1, 0.2):
+        rs, cyc = traced(kinked_cross([0.9995, 1.001]), spacing)
+        check_halfedge_usage(rs, cyc)
+        assert cyc.euler_characteristic == 1 and len(cyc.loops) == 4
+    rs, cyc = traced(kinked_cross([0.9995, 1.001]), 0.1)
+    assert [h.tolist() for h in cyc.halfedges] == [h.tolist() for h in straight.halfedges]
+
+
 def test_a_crossing_whose_order_says_the_curves_touch_is_named():
-    """The bunny cut by five planes a side: sections 6 and 11 cross at node 80 at a shallow angle,
-    and section 11 leaves the node bent by its samples, so that its two directions lie on the same
-    side of section 6's (3.7 degrees from one of them) and the order around the node is that of
-    two curves that touch. The patches traced from it are not discs, and the error says where."""
+    """Curve 2 turned back over curve 1 for a whole spacing after the node (its sample there at
+    (0.95, 1.2), 19 degrees past curve 1's direction): the order around the node is that of two
+    curves that touch, the patches traced from it are not discs, and the error says where. At
+    twice the spacing its first edge clears curve 1 again, for the fold (0.98, 1.1)."""
+    with pytest.raises(NetworkError, match=r"has the same patch on both sides, so that patch is not a disc: "
+                                           r"at node 89 curves 1 and 2 leave in the order of two curves that "
+                                           r"touch, not cross .* 19 degrees from it.*at this spacing, 0\.1\)") as raised:
+        traced(kinked_cross([0.95, 1.2]), 0.1)
+    assert raised.value.point == 89
+    with pytest.raises(NetworkError, match="touch, not cross"):
+        traced(kinked_cross([0.98, 1.1]), 0.1)
+    rs, cyc = traced(kinked_cross([0.98, 1.1]), 0.2)
+    check_halfedge_usage(rs, cyc)
+    assert len(cyc.loops) == 4
+
+
+def test_the_bunny_cut_by_five_planes_a_side_is_traced():
+    """The bunny cut by five evenly spaced planes a side: at node 80 section 11's spline leaves
+    71 degrees off its first edge (a sample just past the node), which put it on the far side
+    of section 6 until the first edges gave the order. Closed and of genus 0: V - E + F = 2."""
     pytest.importorskip("pymeshlab")
     V, F = ex._sample_mesh("bunny")
     lo, hi = V.min(0), V.max(0)
     at = [(i + 0.5) / 5 - 0.011 for i in range(5)]
     planes = ex.axis_planes(**{a: lo[i] + np.array(at) * (hi[i] - lo[i]) for i, a in enumerate("xyz")})
     net, _ = ex.section_network(V, F, planes, ex._area_normals(V, F), every=3, name="bunny")
-    with pytest.raises(NetworkError, match=r"has the same patch on both sides, so that patch is not a disc: "
-                                           r"at node 80 curves 6 and 11 leave in the order of two curves that "
-                                           r"touch, not cross .* 3\.7 degrees") as raised:
-        traced(net, net.median_spacing())
-    assert raised.value.point == 80
+    rs, cyc = traced(net, net.median_spacing())
+    check_halfedge_usage(rs, cyc)
+    assert cyc.euler_characteristic == 2
 
 
 def test_a_bridge_is_not_taken_for_touching_curves():

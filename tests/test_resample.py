@@ -130,19 +130,6 @@ def test_sphere_spacing_uniform_along_each_segment(sphere_rs):
         np.testing.assert_allclose(g, 2 * np.sin(np.pi / 4 / n), rtol=1e-5)
 
 
-def test_sphere_segment_tangents(sphere_rs):
-    """On a great circle from node a to node b (orthogonal unit vectors), the tangent leaving
-    a is b, the one leaving b (back into the segment) is a."""
-    for s in sphere_rs.segments:
-        a, b = sphere_rs.points[s.start], sphere_rs.points[s.end]
-        assert np.linalg.norm(s.start_tangent - b) < 1e-4  # measured 1.9e-5
-        assert np.linalg.norm(s.end_tangent - a) < 1e-4
-        assert abs(np.linalg.norm(s.start_tangent) - 1) < 1e-15
-
-
-# -- the sparse map S ----------------------------------------------------------------------
-
-
 def test_S_maps_points_and_is_a_partition_of_unity(sphere, sphere_rs):
     S = sphere_rs.S
     assert sp.issparse(S) and S.shape == (738, len(sphere.points))
@@ -230,10 +217,6 @@ def test_lone_circle_resamples_periodically():
     # not-a-knot spline through the same samples is off by 6.8e-5 there.
     assert np.abs(r - 1).max() < 3e-5
     assert np.abs(rs.points[:, 2]).max() == 0
-    # Periodic: the curve leaves the node exactly opposite to where it arrives (C1 at the node),
-    # along the circle's tangent there, (0, 1, 0).
-    assert np.linalg.norm(s.start_tangent + s.end_tangent) < 1e-12
-    assert np.linalg.norm(s.start_tangent - [0, 1, 0]) < 5e-4  # measured 1.2e-4
     g = segment_gaps(rs, s)
     assert g.max() / g.min() < 1 + 1e-4
 
