@@ -40,6 +40,9 @@ MIN_ANGLE = 30
 _SNAP = 2.0**20
 #: Mean area per free vertex in units of h^2 under the bounds above (measured on the sphere).
 _AREA_PER_VERTEX = 0.85
+#: A face of three curve vertices with an angle under this (radians) is flat, to rounding: its
+#: cotangent, 1e6 or more, would swamp the Laplacian (:func:`_check_flat`).
+FLAT_ANGLE = 1e-6
 
 
 @dataclass(frozen=True)
@@ -136,6 +139,7 @@ def tessellate(rs: Resampling, cycles: Cycles, layout=None) -> Tessellation:
         else:
             patch, uv, points, local = _laid_flat(rs.points[loop], rs.normals[loop], patch, area, what, name)
             projected[pi] = (patch, uv)
+        _check_flat(local, rs.points[loop], what, name, rs.spacing)
         inner = points[len(loop) :]
         ids = np.concatenate([loop, np.arange(count, count + len(inner))])
         count += len(inner)
@@ -322,6 +326,34 @@ def _triangulate(uv: np.ndarray, area: float, what: str, laid: str = "plane",
             "the curves around it for a loop or a fold"
         )
     return P * scale, t
+
+
+def _check_flat(t: np.ndarray, X: np.ndarray, what: str, name, h: float):
+    """Refuse a face of ``t (m,3)`` whose three corners are boundary vertices (at ``X (k,3)``,
+    the first ``k`` ids) on one straight line: its angles are 0 and 180 degrees, its cotangent
+    weights infinite, on the curves as on any layout. Triangle makes one where a straight run of
+    boundary (a segment with no input sample between its nodes is a straight line) bends by a
+    hair outwards once laid flat, which it closes with a face it may not split; in practice
+    where curves meet at points far closer than the spacing (three section planes that nearly
+    meet at one point of the surface)."""
+    k = len(X)
+    on = np.flatnonzero((t < k).all(axis=1))
+    if not on.size:
+        return
+    C = X[t[on]]
+    u, v = np.roll(C, -1, axis=1) - C, np.roll(C, 1, axis=1) - C
+    angle = np.arctan2(np.linalg.norm(np.cross(u, v), axis=2), np.einsum("fij,fij->fi", u, v))
+    flat = np.flatnonzero(angle.min(axis=1) < FLAT_ANGLE)
+    if flat.size:
+        corners = t[on[flat[0]]]
+        longest = np.linalg.norm(u[flat[0]], axis=1).max()
+        raise NetworkError(
+            f"{what}: its boundary vertices {', '.join(name(i) for i in corners)} lie on one straight "
+            f"line {longest:.2g} long (the spacing is {h:.3g}), and Triangle joined them in a face "
+            "that has no shape, so no Laplacian weights. Curves meet there at points much closer "
+            "than the spacing: make them meet at one node, or move them apart (whether Triangle "
+            "makes such a face depends on the spacing too)"
+        )
 
 
 def _bounded_by(t: np.ndarray, seg: np.ndarray, n: int) -> bool:

@@ -21,7 +21,7 @@ from curvejax.errors import NetworkError, OptionError
 from curvejax.network import Curve, CurveNetwork
 from curvejax.model import discretize
 from curvejax.resample import MAX_VERTICES, resample
-from curvejax.tessellate import (_circle, _developed, _folds, _laid_flat, _project, _self_intersects,
+from curvejax.tessellate import (_check_flat, _circle, _developed, _folds, _laid_flat, _project, _self_intersects,
                                  _signed_area, _triangulate, tessellate)
 
 TABLE1_SPACING = 0.0255
@@ -508,3 +508,41 @@ def test_developing_every_sphere_patch_brings_the_paper_surface_closer_to_the_sp
         V = solve_problem(Problem.of(disc), disc.network.normals, Options(refine=0)).vertices
         rms.append(np.sqrt(np.mean(metrics.sphere_distance(V) ** 2)))
     assert rms[1] < 0.5 * rms[0]
+
+
+# -- flat faces of curve vertices ------------------------------------------------------------
+
+
+def test_a_face_of_three_collinear_curve_vertices_is_refused():
+    """Cotangents 1/0 on any layout: a face whose corners are boundary vertices on one line
+    (the middle one off it by 1e-12 of the length, far under FLAT_ANGLE) is refused, naming
+    them; lifted off the line by 1e-3 of the length, it passes."""
+    t = np.array([[0, 1, 2], [0, 2, 3]])
+    X = np.array([[0.0, 0, 0], [1e-3, 1e-15, 0], [2e-3, 0, 0], [1e-3, -1e-3, 0]])
+    with pytest.raises(NetworkError, match=r"patch 7: its boundary vertices v0, v1, v2 lie on one straight "
+                                           r"line 0\.002 long \(the spacing is 0\.01\)"):
+        _check_flat(t, X, "patch 7", lambda i: f"v{i}", 0.01)
+    X[1, 1] = 1e-6
+    _check_flat(t, X, "patch 7", lambda i: f"v{i}", 0.01)
+    X[1, 1] = 1e-15
+    _check_flat(np.array([[0, 1, 4]]), X, "patch 7", str, 0.01)  # a free corner: not the curves' face
+
+
+def test_three_sections_meeting_far_closer_than_the_spacing_are_named():
+    """The bunny cut by five evenly spaced planes a side (offset -0.011): at four times its
+    default spacing, Triangle joins nodes 56 and 54 (2.9e-5 apart on a straight segment, the
+    spacing 0.031) and the vertex next to them in a face with no shape, whose cotangents made
+    the solve's matrix non-finite ('the matrix may be singular'). It is now refused with the
+    nodes named; at 1.5x the default spacing the same network is tessellated."""
+    pytest.importorskip("pymeshlab")
+    V, F = ex._sample_mesh("bunny")
+    lo, hi = V.min(0), V.max(0)
+    at = [(i + 0.5) / 5 - 0.011 for i in range(5)]
+    planes = ex.axis_planes(**{a: lo[i] + np.array(at) * (hi[i] - lo[i]) for i, a in enumerate("xyz")})
+    net, _ = ex.section_network(V, F, planes, ex._area_normals(V, F), every=3, name="bunny")
+    h = net.median_spacing()
+    with pytest.raises(NetworkError, match=r"patch 76 .*: its boundary vertices node 56, node 54, a vertex of "
+                                           r"curve 6 lie on one straight line 2\.9e-05 long"):
+        discretize(net, 4 * h)
+    with pytest.warns(UserWarning, match="folded"):
+        assert len(discretize(net, 1.5 * h).tessellation.F) > 0
