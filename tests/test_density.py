@@ -1,0 +1,43 @@
+"""experiments/density.py: the plane sets, the table, and the quick run's ranking."""
+
+import runpy
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+DENSITY = runpy.run_path(str(Path(__file__).resolve().parents[1] / "experiments" / "density.py"))
+
+
+def test_planes_are_evenly_spaced_in_the_box_and_shifted_by_the_offset():
+    V = np.array([[0.0, -1.0, 2.0], [2.0, 1.0, 6.0]])
+    P = DENSITY["planes"](V, 4, 0.0)
+    assert P.shape == (12, 4)
+    np.testing.assert_array_equal(P[:, :3], np.repeat(np.eye(3), 4, axis=0))
+    np.testing.assert_allclose(P[:4, 3], [0.25, 0.75, 1.25, 1.75])
+    np.testing.assert_allclose(P[4:8, 3], [-0.75, -0.25, 0.25, 0.75])
+    np.testing.assert_allclose(DENSITY["planes"](V, 4, 0.01)[8:, 3], [2.54, 3.54, 4.54, 5.54])
+
+
+def test_the_table_shows_both_plane_sets_and_a_failed_one_as_a_dash():
+    ok = dict(shape="bunny", planes=5, offset=-0.011, curves=19, ours_rms=0.25, paper_rms=0.3,
+              biharmonic_rms=0.4, poisson_rms=0.2)
+    failed = dict(shape="bunny", planes=5, offset=0.013, error="a segment ...")
+    md = DENSITY["markdown"]([ok, failed])
+    assert md.splitlines()[2] == "| bunny | 5 | 19 / - | 0.250 / - | 0.300 / - | 0.400 / - | 0.200 / - | 1.25 / - |"
+
+
+@pytest.mark.slow
+def test_quick_run_more_sections_bring_every_surface_closer(tmp_path):
+    """The bunny with four and six planes a side: every method closer with six, ours closer
+    than the paper's surface and the biharmonic one at both, and level with Poisson at six
+    (README "Real shapes": 0.212 against 0.214)."""
+    rows = DENSITY["run"](True, tmp_path)
+    assert [(r["planes"], "error" in r) for r in rows] == [(4, False), (6, False)]
+    four, six = rows
+    for m in DENSITY["METHODS"]:
+        assert six[f"{m}_rms"] < four[f"{m}_rms"], m
+    for r in rows:
+        assert r["ours_rms"] < r["paper_rms"] < r["biharmonic_rms"]
+    assert six["ours_rms"] < 1.05 * six["poisson_rms"]
+    assert (tmp_path / "density.csv").is_file() and (tmp_path / "density.md").is_file()
