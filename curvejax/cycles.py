@@ -105,11 +105,20 @@ def _check_unambiguous(rs, segs, order, angle, node_of, first, degree, rank):
         i = int(bad[0])
         j = int(first[i] + (rank[i] + 1) % degree[i])
         a, b = segs[order[i] // 2], segs[order[j] // 2]
+        node = rs.node_points[node_of[i]]
+        pa, pb = (rs.points[_directed(segs, order[k])] for k in (i, j))
+        if len(pa) == len(pb) and np.abs(pa - pb).max() <= 1e-6 * rs.spacing:
+            # two curves that meet twice, very close, with no sample between: one straight line
+            raise NetworkError(
+                f"curves {a.curve} and {b.curve} both run from node {node} to node "
+                f"{rs.node_points[_directed(segs, order[i])[-1]]} ({a.length:.2g} long) along the same "
+                "path, so the patch between them has no area; where two curves meet twice this close, "
+                "give them samples between the two nodes, or move them apart", point=node
+            )
         raise NetworkError(
-            f"at node {rs.node_points[node_of[i]]}, curves {a.curve} and {b.curve} leave in the same "
+            f"at node {node}, curves {a.curve} and {b.curve} leave in the same "
             f"direction ({np.degrees(gap[i]):.2g} degrees apart), so their order around the node is "
-            "ambiguous; make the curves cross at an angle, or check the node's normal",
-            point=rs.node_points[node_of[i]]
+            "ambiguous; make the curves cross at an angle, or check the node's normal", point=node
         )
 
 

@@ -335,6 +335,27 @@ def test_the_bunny_cut_by_five_planes_a_side_is_traced():
     assert cyc.euler_characteristic == 2
 
 
+def test_two_curves_on_one_straight_path_between_two_nodes_are_named():
+    """Curves 1 and 2 cross the square [0,2]^2 and both pass through P = (0.9, 1) and
+    Q = (1.1, 1) with no sample between: between the two nodes both are the same straight line,
+    the patch between them has no area, and the error says so instead of calling them a
+    crossing at too small an angle."""
+    s = np.linspace(0, 2, 21)[:-1]
+    ring = np.concatenate([np.c_[s, 0 * s], np.c_[2 + 0 * s, s], np.c_[2 - s, 2 + 0 * s], np.c_[0 * s, 2 - s]])
+    inner = np.array([[0.45, 1], [0.9, 1], [1.1, 1], [1.55, 1], [0.95, 0.5], [1.05, 1.5]])
+    P = np.c_[np.concatenate([ring, inner]), np.zeros(len(ring) + len(inner))]
+    n = len(ring)  # (1,0), (2,1), (1,2), (0,1) are ring points 10, 30, 50, 70
+    p, q = n + 1, n + 2
+    curves = [Curve(np.r_[np.arange(n), 0], boundary=True), Curve([70, n, p, q, n + 3, 30]),
+              Curve([10, n + 4, p, q, n + 5, 50])]
+    net = CurveNetwork(P, np.tile([0.0, 0.0, 1.0], (len(P), 1)), curves)
+    with pytest.raises(NetworkError, match=rf"curves [12] and [12] both run from node {p} to node {q} "
+                                           r"\(0\.2 long\) along the same path, so the patch between them "
+                                           "has no area") as raised:
+        traced(net, 0.1)
+    assert raised.value.point == p
+
+
 def test_a_bridge_is_not_taken_for_touching_curves():
     with pytest.raises(NetworkError, match=r"has the same patch on both sides") as raised:
         traced(bridged_squares(), 0.1)
