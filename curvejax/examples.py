@@ -331,6 +331,15 @@ def axis_planes(x=(), y=(), z=()) -> np.ndarray:
     return np.array(rows, float).reshape(-1, 4)
 
 
+def even_planes(V: np.ndarray, k: int, offset: float = 0.0) -> np.ndarray:
+    """``(3k,4)`` planes (:func:`axis_planes`' rows): ``k`` per axis at the fractions
+    ``(i + 1/2) / k + offset`` of the bounding box of ``V (n,3)``, the section planes of a
+    study of section density (``experiments/density.py``)."""
+    lo, hi = V.min(0), V.max(0)
+    at = (np.arange(k) + 0.5) / k + offset
+    return axis_planes(**{a: lo[i] + at * (hi[i] - lo[i]) for i, a in enumerate("xyz")})
+
+
 def section_network(V: np.ndarray, F: np.ndarray, planes, normals: np.ndarray | None = None,
                     every: int = 3, name: str = "") -> tuple[CurveNetwork, MeshTruth]:
     """Cut the triangle mesh ``V (n,3), F (m,3)`` by ``planes (k,4)`` (rows ``[a, b, c, d]``,

@@ -6,7 +6,7 @@ oriented samples, against the mesh they came from.
 
 Each shape of :data:`SHAPES` (pymeshlab's sample meshes, as ``examples.real_shape`` makes them)
 is cut by ``k`` planes a side (:data:`PLANES`), at the fractions ``(i + 1/2) / k + offset`` of
-its bounding box along each axis (:func:`planes`), every third edge crossing a sample
+its bounding box along each axis (``examples.even_planes``), every third edge crossing a sample
 (``examples.section_network``). Two plane sets per ``k``, shifted by the two :data:`OFFSETS`,
 show how much a figure depends on where the planes fall. Every network is surfaced at its own
 default spacing; Poisson runs at ``baselines``' defaults (the depth and point weight that
@@ -47,14 +47,6 @@ OPTIONS = {"ours": {}, "paper": dict(refine=0), "biharmonic": dict(method="bihar
            "poisson": dict(method="poisson")}
 
 
-def planes(V: np.ndarray, k: int, offset: float) -> np.ndarray:
-    """``(3k, 4)`` planes: ``k`` per axis at the fractions ``(i + 1/2) / k + offset`` of the
-    bounding box of ``V (n,3)`` (``examples.axis_planes``' rows)."""
-    lo, hi = V.min(0), V.max(0)
-    at = (np.arange(k) + 0.5) / k + offset
-    return examples.axis_planes(**{a: lo[i] + at * (hi[i] - lo[i]) for i, a in enumerate("xyz")})
-
-
 def first_sentence(e: Exception) -> str:
     return str(e).split(". ")[0].split("; ")[0]
 
@@ -62,7 +54,7 @@ def first_sentence(e: Exception) -> str:
 def row_for(shape: str, V, F, N, k: int, offset: float) -> dict:
     row = dict(shape=shape, planes=k, offset=offset)
     try:
-        net, truth = examples.section_network(V, F, planes(V, k, offset), N, every=3, name=shape)
+        net, truth = examples.section_network(V, F, examples.even_planes(V, k, offset), N, every=3, name=shape)
         row.update(curves=len(net.curves), samples=len(net.points))
         for method in METHODS:
             with warnings.catch_warnings():  # the folded patches are counted in the row instead

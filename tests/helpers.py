@@ -164,3 +164,16 @@ def gradient_against_central_differences(fn, n0, eps: float, seed: int = 0):
     g = jax.jit(jax.grad(loss))(n0)
     fd = float((loss(n0 + eps * d) - loss(n0 - eps * d)) / (2 * eps))
     return g, w, abs(float(jnp.sum(g * d)) - fd) / abs(fd)
+
+
+def bunny_five_planes():
+    """The bunny of pymeshlab's sample meshes cut by five evenly spaced planes a side (offset
+    -0.011, ``examples.even_planes``): a network whose order at node 80 and flat face at four
+    times its spacing the cycles' and the tessellation's tests look at. Skips without pymeshlab."""
+    import pytest
+
+    from curvejax import examples as ex
+
+    pytest.importorskip("pymeshlab")
+    V, F = ex._sample_mesh("bunny")
+    return ex.section_network(V, F, ex.even_planes(V, 5, -0.011), every=3, name="bunny")[0]

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from helpers import bridged_squares, circle_net, lens
+from helpers import bridged_squares, bunny_five_planes, circle_net, lens
 
 from curvejax import examples as ex
 from curvejax.cycles import find_cycles
@@ -324,12 +324,7 @@ def test_the_bunny_cut_by_five_planes_a_side_is_traced():
     """The bunny cut by five evenly spaced planes a side: at node 80 section 11's spline leaves
     71 degrees off its first edge (a sample just past the node), which put it on the far side
     of section 6 until the first edges gave the order. Closed and of genus 0: V - E + F = 2."""
-    pytest.importorskip("pymeshlab")
-    V, F = ex._sample_mesh("bunny")
-    lo, hi = V.min(0), V.max(0)
-    at = [(i + 0.5) / 5 - 0.011 for i in range(5)]
-    planes = ex.axis_planes(**{a: lo[i] + np.array(at) * (hi[i] - lo[i]) for i, a in enumerate("xyz")})
-    net, _ = ex.section_network(V, F, planes, ex._area_normals(V, F), every=3, name="bunny")
+    net = bunny_five_planes()
     rs, cyc = traced(net, net.median_spacing())
     check_halfedge_usage(rs, cyc)
     assert cyc.euler_characteristic == 2

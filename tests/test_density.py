@@ -1,22 +1,11 @@
-"""experiments/density.py: the plane sets, the table, and the quick run's ranking."""
+"""experiments/density.py: the table, and the quick run's ranking."""
 
 import runpy
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 DENSITY = runpy.run_path(str(Path(__file__).resolve().parents[1] / "experiments" / "density.py"))
-
-
-def test_planes_are_evenly_spaced_in_the_box_and_shifted_by_the_offset():
-    V = np.array([[0.0, -1.0, 2.0], [2.0, 1.0, 6.0]])
-    P = DENSITY["planes"](V, 4, 0.0)
-    assert P.shape == (12, 4)
-    np.testing.assert_array_equal(P[:, :3], np.repeat(np.eye(3), 4, axis=0))
-    np.testing.assert_allclose(P[:4, 3], [0.25, 0.75, 1.25, 1.75])
-    np.testing.assert_allclose(P[4:8, 3], [-0.75, -0.25, 0.25, 0.75])
-    np.testing.assert_allclose(DENSITY["planes"](V, 4, 0.01)[8:, 3], [2.54, 3.54, 4.54, 5.54])
 
 
 def test_the_table_shows_both_plane_sets_and_a_failed_one_as_a_dash():

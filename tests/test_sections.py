@@ -261,3 +261,13 @@ def test_bored_bunny_stays_on_its_truth_where_a_curve_triangle_lies_flat_as_a_sl
         s = curvejax.surface(net, spacing=h, refine=0)
     d = metrics.percent_distance(s.vertices, truth.vertices, truth.faces)
     assert d.max() < 3.5
+
+
+def test_even_planes_are_evenly_spaced_in_the_box_and_shifted_by_the_offset():
+    V = np.array([[0.0, -1.0, 2.0], [2.0, 1.0, 6.0]])
+    P = ex.even_planes(V, 4)
+    assert P.shape == (12, 4)
+    np.testing.assert_array_equal(P[:, :3], np.repeat(np.eye(3), 4, axis=0))
+    np.testing.assert_allclose(P[:4, 3], [0.25, 0.75, 1.25, 1.75])
+    np.testing.assert_allclose(P[4:8, 3], [-0.75, -0.25, 0.25, 0.75])
+    np.testing.assert_allclose(ex.even_planes(V, 4, 0.01)[8:, 3], [2.54, 3.54, 4.54, 5.54])

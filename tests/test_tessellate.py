@@ -13,7 +13,7 @@ import re
 
 import numpy as np
 import pytest
-from helpers import band_with_close_nodes, wrapped_band
+from helpers import band_with_close_nodes, bunny_five_planes, wrapped_band
 
 from curvejax import examples as ex
 from curvejax.cycles import find_cycles
@@ -534,12 +534,7 @@ def test_three_sections_meeting_far_closer_than_the_spacing_are_named():
     spacing 0.031) and the vertex next to them in a face with no shape, whose cotangents made
     the solve's matrix non-finite ('the matrix may be singular'). It is now refused with the
     nodes named; at 1.5x the default spacing the same network is tessellated."""
-    pytest.importorskip("pymeshlab")
-    V, F = ex._sample_mesh("bunny")
-    lo, hi = V.min(0), V.max(0)
-    at = [(i + 0.5) / 5 - 0.011 for i in range(5)]
-    planes = ex.axis_planes(**{a: lo[i] + np.array(at) * (hi[i] - lo[i]) for i, a in enumerate("xyz")})
-    net, _ = ex.section_network(V, F, planes, ex._area_normals(V, F), every=3, name="bunny")
+    net = bunny_five_planes()
     h = net.median_spacing()
     with pytest.raises(NetworkError, match=r"patch 76 .*: its boundary vertices node 56, node 54, a vertex of "
                                            r"curve 6 lie on one straight line 2\.9e-05 long"):
