@@ -2,10 +2,11 @@
 
 Every segment gives two *half-edges*, one each way; half-edge ``2s`` runs along segment ``s``
 from its start node to its end node, ``2s + 1`` back. At each node the outgoing half-edges are
-sorted counter-clockwise around the node's normal, each by the direction of its first edge. A cycle is traced with its patch on the left,
-seen from the normals: arriving at a node along ``h``, the next half-edge is the one just before
-``twin(h)`` in that counter-clockwise order. Each half-edge lies on exactly one cycle, so every
-interior segment is used twice, once each way.
+sorted counter-clockwise around the node's normal, each by the direction of its first edge. A
+cycle is traced with its patch on the left, seen from the normals: arriving at a node along
+``h``, the next half-edge is the one just before ``twin(h)`` in that counter-clockwise order.
+Each half-edge lies on exactly one cycle, so every interior segment is used twice, once each
+way.
 
 A boundary segment has surface on one side only. Its outer half-edges close up into cycles made
 of boundary half-edges alone that run clockwise around the normals; those cycles are dropped.
@@ -55,8 +56,9 @@ def find_cycles(rs: Resampling) -> Cycles:
     origin = np.array([[s.start, s.end] for s in segs]).ravel()
     # A half-edge leaves its node along its first edge, the side of the patches' loops there. The
     # spline's derivative at the node can point elsewhere: where an input sample sits just off
-    # the node, it follows that one short step (up to 71 degrees from the first edge on a bunny's
-    # plane sections), and two crossing curves then come out in the order of curves that touch.
+    # the node, it follows that one short step (far from the first edge on the bunny's plane
+    # sections, README "Order at a node"), and crossing curves come out in the order of curves
+    # that touch.
     leaving = np.array([[rs.points[s.vertices[1]] - rs.points[s.start],
                          rs.points[s.vertices[-2]] - rs.points[s.end]] for s in segs]).reshape(n_he, 3)
     leaving /= np.linalg.norm(leaving, axis=1, keepdims=True)

@@ -8,7 +8,8 @@ over), the cycle is instead laid flat by developing its boundary (:func:`_develo
 turning in the surface's tangent planes, edge lengths kept as far as closing allows), or where
 that folds or cannot be triangulated, on a circle by arc length; the patch is listed in
 ``Tessellation.fallback``. A patch that cannot be triangulated any of these ways (its boundary
-vertices coincide once laid flat, or Triangle's mesh is not bounded by the polygon) raises a
+vertices coincide once laid flat, or Triangle's mesh is not bounded by the polygon), or whose
+mesh joins three curve vertices on one straight line in a face (:func:`_check_flat`), raises a
 :class:`~curvejax.errors.NetworkError` naming its cycle by nodes and curves.
 
 The merged mesh numbers the ``c`` curve vertices first (the resampled network's order), then the

@@ -81,7 +81,8 @@ def markdown(rows: list[dict]) -> str:
 
     for shape in dict.fromkeys(r["shape"] for r in rows):
         for k in sorted({r["planes"] for r in rows if r["shape"] == shape}):
-            rs = [next(r for r in rows if (r["shape"], r["planes"], r["offset"]) == (shape, k, o)) for o in offsets]
+            rs = [next(r for r in rows if (r["shape"], r["planes"], r["offset"]) == (shape, k, o))
+                  for o in offsets]
             cells = [cell(rs, lambda r: str(r["curves"]))]
             cells += [cell(rs, lambda r, m=m: f"{r[f'{m}_rms']:.3f}") for m in METHODS]
             cells.append(cell(rs, lambda r: f"{r['ours_rms'] / r['poisson_rms']:.2f}"))
