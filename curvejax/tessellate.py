@@ -140,7 +140,8 @@ def tessellate(rs: Resampling, cycles: Cycles, layout=None) -> Tessellation:
         else:
             patch, uv, points, local = _laid_flat(rs.points[loop], rs.normals[loop], patch, area, what, name)
             projected[pi] = (patch, uv)
-        _check_flat(local, rs.points[loop], what, name, rs.spacing)
+        nodes = np.where(loop < rs.n_nodes, rs.node_points[np.minimum(loop, rs.n_nodes - 1)], -1)
+        _check_flat(local, rs.points[loop], what, name, rs.spacing, nodes)
         inner = points[len(loop) :]
         ids = np.concatenate([loop, np.arange(count, count + len(inner))])
         count += len(inner)
@@ -329,9 +330,10 @@ def _triangulate(uv: np.ndarray, area: float, what: str, laid: str = "plane",
     return P * scale, t
 
 
-def _check_flat(t: np.ndarray, X: np.ndarray, what: str, name, h: float):
+def _check_flat(t: np.ndarray, X: np.ndarray, what: str, name, h: float, nodes=None):
     """Refuse a face of ``t (m,3)`` whose three corners are boundary vertices (at ``X (k,3)``,
-    the first ``k`` ids) on one straight line: its angles are 0 and 180 degrees, its cotangent
+    the first ``k`` ids; ``nodes (k,)`` the input point of each that is a node, else -1, for
+    the error's line) on one straight line: its angles are 0 and 180 degrees, its cotangent
     weights infinite, on the curves as on any layout. Triangle makes one where a straight run of
     boundary (a segment with no input sample between its nodes is a straight line) bends by a
     hair outwards once laid flat, which it closes with a face it may not split; in practice
@@ -348,12 +350,13 @@ def _check_flat(t: np.ndarray, X: np.ndarray, what: str, name, h: float):
     if flat.size:
         corners = t[on[flat[0]]]
         longest = np.linalg.norm(u[flat[0]], axis=1).max()
+        at = [int(nodes[i]) for i in corners if nodes is not None and nodes[i] >= 0]
         raise NetworkError(
             f"{what}: its boundary vertices {', '.join(name(i) for i in corners)} lie on one straight "
             f"line {longest:.2g} long (the spacing is {h:.3g}), and Triangle joined them in a face "
             "that has no shape, so no Laplacian weights. Curves meet there at points much closer "
             "than the spacing: make them meet at one node, or move them apart (whether Triangle "
-            "makes such a face depends on the spacing too)"
+            "makes such a face depends on the spacing too)", point=at[0] if at else None
         )
 
 
