@@ -140,8 +140,8 @@ def tessellate(rs: Resampling, cycles: Cycles, layout=None) -> Tessellation:
         else:
             patch, uv, points, local = _laid_flat(rs.points[loop], rs.normals[loop], patch, area, what, name)
             projected[pi] = (patch, uv)
-        nodes = np.where(loop < rs.n_nodes, rs.node_points[np.minimum(loop, rs.n_nodes - 1)], -1)
-        _check_flat(local, rs.points[loop], what, name, rs.spacing, nodes)
+        _check_flat(local, rs.points[loop], what, name, rs.spacing,
+                    lambda i, loop=loop: int(rs.node_points[loop[i]]) if loop[i] < rs.n_nodes else None)
         inner = points[len(loop) :]
         ids = np.concatenate([loop, np.arange(count, count + len(inner))])
         count += len(inner)
@@ -330,10 +330,10 @@ def _triangulate(uv: np.ndarray, area: float, what: str, laid: str = "plane",
     return P * scale, t
 
 
-def _check_flat(t: np.ndarray, X: np.ndarray, what: str, name, h: float, nodes=None):
+def _check_flat(t: np.ndarray, X: np.ndarray, what: str, name, h: float, point=lambda i: None):
     """Refuse a face of ``t (m,3)`` whose three corners are boundary vertices (at ``X (k,3)``,
-    the first ``k`` ids; ``nodes (k,)`` the input point of each that is a node, else -1, for
-    the error's line) on one straight line: its angles are 0 and 180 degrees, its cotangent
+    the first ``k`` ids; ``point(i)`` the input point of vertex ``i`` if it is a node, else
+    None, for the error's line) on one straight line: its angles are 0 and 180 degrees, its cotangent
     weights infinite, on the curves as on any layout. Triangle makes one where a straight run of
     boundary (a segment with no input sample between its nodes is a straight line) bends by a
     hair outwards once laid flat, which it closes with a face it may not split; in practice
@@ -350,7 +350,7 @@ def _check_flat(t: np.ndarray, X: np.ndarray, what: str, name, h: float, nodes=N
     if flat.size:
         corners = t[on[flat[0]]]
         longest = np.linalg.norm(u[flat[0]], axis=1).max()
-        at = [int(nodes[i]) for i in corners if nodes is not None and nodes[i] >= 0]
+        at = [p for p in map(point, corners) if p is not None]
         raise NetworkError(
             f"{what}: its boundary vertices {', '.join(name(i) for i in corners)} lie on one straight "
             f"line {longest:.2g} long (the spacing is {h:.3g}), and Triangle joined them in a face "

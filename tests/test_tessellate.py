@@ -521,7 +521,7 @@ def test_a_face_of_three_collinear_curve_vertices_is_refused():
     X = np.array([[0.0, 0, 0], [1e-3, 1e-15, 0], [2e-3, 0, 0], [1e-3, -1e-3, 0]])
     with pytest.raises(NetworkError, match=r"patch 7: its boundary vertices v0, v1, v2 lie on one straight "
                                            r"line 0\.002 long \(the spacing is 0\.01\)") as raised:
-        _check_flat(t, X, "patch 7", lambda i: f"v{i}", 0.01, np.array([-1, 12, 30, -1]))
+        _check_flat(t, X, "patch 7", lambda i: f"v{i}", 0.01, {1: 12, 2: 30}.get)
     assert raised.value.point == 12  # the first node among the corners, for the file's line
     X[1, 1] = 1e-6
     _check_flat(t, X, "patch 7", lambda i: f"v{i}", 0.01)
