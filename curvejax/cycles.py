@@ -129,8 +129,8 @@ def _touching_crossing(segs, order, angle, node_of, degree, rank):
     each), whose half-edges do not alternate between the curves counter-clockwise, as two
     crossing curves' do: ``(node, curve, other curve, degrees)``, the last the smallest angle
     between a half-edge of one and the next of the other; None if there is none. Two curves
-    that touch without crossing leave a node so, and so do crossing curves whose directions
-    there, from their samples, are off by more than the angle between them."""
+    that touch without crossing leave a node so, and so do crossing curves whose first edges
+    there turn off their course by more than the angle between them."""
     curve = np.array([segs[h // 2].curve for h in order])
     for i in np.flatnonzero((rank == 0) & (degree == 4)):
         at = curve[i:i + 4]

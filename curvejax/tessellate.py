@@ -333,8 +333,8 @@ def _triangulate(uv: np.ndarray, area: float, what: str, laid: str = "plane",
 def _check_flat(t: np.ndarray, X: np.ndarray, what: str, name, h: float, point=lambda i: None):
     """Refuse a face of ``t (m,3)`` whose three corners are boundary vertices (at ``X (k,3)``,
     the first ``k`` ids; ``point(i)`` the input point of vertex ``i`` if it is a node, else
-    None, for the error's line) on one straight line: its angles are 0 and 180 degrees, its cotangent
-    weights infinite, on the curves as on any layout. Triangle makes one where a straight run of
+    None, for the error's line) on one straight line: its angles are 0 and 180 degrees, its
+    cotangent weights infinite, on the curves as on any layout. Triangle makes one where a straight run of
     boundary (a segment with no input sample between its nodes is a straight line) bends by a
     hair outwards once laid flat, which it closes with a face it may not split; in practice
     where curves meet at points far closer than the spacing (three section planes that nearly
