@@ -110,12 +110,14 @@ def _check_unambiguous(rs, segs, order, angle, node_of, first, degree, rank):
         node = rs.node_points[node_of[i]]
         pa, pb = (rs.points[_directed(segs, order[k])] for k in (i, j))
         if len(pa) == len(pb) and np.abs(pa - pb).max() <= 1e-6 * rs.spacing:
-            # two curves that meet twice, very close, with no sample between: one straight line
+            # each with samples of its own on one path (with none between, the two are one
+            # segment: resample's joined runs)
             raise NetworkError(
                 f"curves {a.curve} and {b.curve} both run from node {node} to node "
                 f"{rs.node_points[_directed(segs, order[i])[-1]]} ({a.length:.2g} long) along the same "
-                "path, so the patch between them has no area; where two curves meet twice this close, "
-                "give them samples between the two nodes, or move them apart", point=node
+                "path, so the patch between them has no area; where two curves run along one span, "
+                "give both the same points there (one segment, which they share), or move them apart",
+                point=node
             )
         raise NetworkError(
             f"at node {node}, curves {a.curve} and {b.curve} leave in the same "

@@ -5,6 +5,12 @@ fitted with cubic splines over the chord-length parameter of the input samples a
 points uniformly spaced in the spline's arc length. Nodes stay exactly where they were and are
 shared by all their segments.
 
+Two kinds of segment bound no patch that a mesh at the spacing could have, and are joined before
+resampling (:func:`_joined_runs`): one with no sample between its nodes and shorter than
+:data:`NODE_MERGE` of the spacing (three curves that cross near one point, two curves that touch)
+is contracted, its nodes one node; and two curves that run between the same two nodes with no
+sample between them, one straight line, share that segment.
+
 For fixed positions the evaluation is linear in the sample values, so the whole stage is one
 sparse matrix ``S (R,P)``: resampled positions are ``S @ points`` and resampled normals
 ``normalize(S @ normals)``. Later stages differentiate through ``S`` with respect to the normals.
@@ -33,6 +39,11 @@ MAX_STRETCH = 2.0
 #: cycle runs along one loop segment or along two or more segments), so a patch shorter than the
 #: spacing is sampled more finely, locally, instead of stopping the run.
 MIN_INTERVALS, MIN_LOOP_INTERVALS = 2, 3
+#: Two nodes joined by a segment with no sample between them and shorter than this fraction of
+#: the spacing are one node (at the input point of the smaller index): the patch between curves
+#: that meet there is far below what the mesh resolves, and laid flat its boundary is a straight
+#: line.
+NODE_MERGE = 0.01
 
 
 @dataclass(frozen=True)
@@ -40,9 +51,9 @@ class Segment:
     """A piece of curve ``curve`` between two adjacent nodes.
 
     ``samples (k,)`` are the input point indices from the start node to the end node, both
-    included; ``vertices (r,)`` the resampled vertex ids, likewise from node to node;
-    ``start_tangent``/``end_tangent (3,)`` unit tangents pointing *into* the segment at each end;
-    ``length`` its arc length.
+    included (a node joined into another, :data:`NODE_MERGE`, is given as that one);
+    ``vertices (r,)`` the resampled vertex ids, likewise from node to node; ``length`` its arc
+    length.
     """
 
     curve: int
@@ -88,21 +99,28 @@ def resample(net: CurveNetwork, spacing: float) -> Resampling:
     A segment of arc length ``l`` gets ``max(m, round(l / spacing))`` equal intervals, with
     ``m`` = :data:`MIN_INTERVALS` (:data:`MIN_LOOP_INTERVALS` for a loop from a node back to
     itself): segments shorter than about ``1.5 spacing`` are sampled more finely, so that every
-    cycle of the network bounds at least three vertices at any spacing.
+    cycle of the network bounds at least three vertices at any spacing. Segments that bound no
+    patch at ``spacing`` are joined first (:func:`_joined_runs`), so ``node_points`` may hold
+    fewer nodes than ``net.nodes``.
     """
     if not (np.isfinite(spacing) and spacing > 0):
         raise OptionError(f"spacing must be a positive number; got {spacing}. Leave it out for the "
                           f"default, the median input sample spacing ({net.median_spacing():.3g} "
                           "for this network)")
-    nodes = net.nodes
+    is_node = np.zeros(len(net.points), dtype=bool)
+    is_node[net.nodes] = True
+    runs = [(ci, curve, samples, _is_loop(samples)) for ci, curve in enumerate(net.curves)
+            for samples in _split_at_nodes(curve.indices, curve.closed, is_node)]
+    runs = _joined_runs(runs, net.points, spacing)
+    ends = np.zeros(len(net.points), dtype=bool)
+    ends[[r[2][k] for r in runs for k in (0, -1)]] = True
+    nodes = net.nodes[ends[net.nodes]]  # those joined into another are gone
     node_vid = np.full(len(net.points), -1, dtype=np.int64)
     node_vid[nodes] = np.arange(len(nodes))
-    runs = [(ci, curve, samples) for ci, curve in enumerate(net.curves)
-            for samples in _split_at_nodes(curve.indices, curve.closed, node_vid >= 0)]
     # The splines first (their cost does not depend on the spacing): the size guard needs their
     # arc length, which an outlying sample can make far longer than the samples' polyline.
-    splines = [_segment_spline(net.points[samples], _is_loop(samples)) for _, _, samples in runs]
-    for (ci, _, samples), spline in zip(runs, splines):
+    splines = [_segment_spline(net.points[samples], loop) for _, _, samples, loop in runs]
+    for (ci, _, samples, _), spline in zip(runs, splines):
         _check_stretch(ci, samples, spline)
     length = sum(s.arc[-1] for s in splines)
     if length / spacing > MAX_VERTICES / 8:
@@ -114,7 +132,7 @@ def resample(net: CurveNetwork, spacing: float) -> Resampling:
     rows, cols, vals = [np.arange(len(nodes))], [nodes], [np.ones(len(nodes))]
     count = len(nodes)
     segments = []
-    for (ci, curve, samples), spline in zip(runs, splines):
+    for (ci, curve, samples, _), spline in zip(runs, splines):
         W = _segment_resampling(spline, spacing, _is_loop(samples))
         inner = np.arange(count, count + len(W) - 2)
         count += len(inner)
@@ -136,6 +154,40 @@ def resample(net: CurveNetwork, spacing: float) -> Resampling:
 
 def _is_loop(samples) -> bool:
     return samples[0] == samples[-1]
+
+
+def _joined_runs(runs, points: np.ndarray, spacing: float) -> list:
+    """``runs`` (``(curve index, curve, samples (k,), loop)``, the segments' input) with the
+    segments that bound no patch at ``spacing`` joined: a segment with no sample between two
+    nodes closer than :data:`NODE_MERGE` of it is contracted (its nodes, and any chained so, are
+    the smallest input point index among them, in every segment that ends there); then of two
+    such straight segments between the same two nodes, both boundary or both not, the first is
+    kept. ``loop``: whether the segment's own samples close on themselves, its spline's end
+    condition, which a contraction does not change."""
+    parent: dict[int, int] = {}
+
+    def root(i):
+        while parent.get(i, i) != i:
+            i = parent[i]
+        return i
+
+    for _, _, s, _ in runs:
+        short = np.linalg.norm(points[s[0]] - points[s[-1]]) < NODE_MERGE * spacing
+        if len(s) == 2 and s[0] != s[1] and short:
+            a, b = sorted((root(int(s[0])), root(int(s[1]))))
+            parent[b] = a
+    out, straight = [], set()
+    for ci, curve, s, loop in runs:
+        if parent:
+            s = s.copy()
+            s[0], s[-1] = root(int(s[0])), root(int(s[-1]))
+        if len(s) == 2:
+            key = (min(s), max(s), curve.boundary)
+            if s[0] == s[1] or key in straight:
+                continue
+            straight.add(key)
+        out.append((ci, curve, s, loop))
+    return out
 
 
 def _split_at_nodes(indices: np.ndarray, closed: bool, is_node: np.ndarray) -> list[np.ndarray]:

@@ -168,8 +168,8 @@ def gradient_against_central_differences(fn, n0, eps: float, seed: int = 0):
 
 def bunny_five_planes():
     """The bunny of pymeshlab's sample meshes cut by five evenly spaced planes a side (offset
-    -0.011, ``examples.even_planes``): a network whose order at node 80 and flat face at four
-    times its spacing the cycles' and the tessellation's tests look at. Skips without pymeshlab."""
+    -0.011, ``examples.even_planes``): a network whose order at node 80 and near-concurrent
+    nodes 54 and 56 the cycles' and the tessellation's tests look at. Skips without pymeshlab."""
     import pytest
 
     from curvejax import examples as ex
@@ -177,3 +177,35 @@ def bunny_five_planes():
     pytest.importorskip("pymeshlab")
     V, F = ex._sample_mesh("bunny")
     return ex.section_network(V, F, ex.even_planes(V, 5, -0.011), every=3, name="bunny")[0]
+
+
+def near_triple_crossing(d=1e-4, step=0.1):
+    """A flat network on ``[0,2]^2`` (its boundary tagged, normals ``+z``) cut by ``y = 1``,
+    ``x = 1`` and the line through ``(1 + d, 1)`` and ``(1, 1 + 2d)``: three curves that cross
+    pairwise at three nodes ``d`` to ``2.2 d`` apart, sampled every ``step`` or less."""
+    from curvejax.network import Curve, CurveNetwork
+
+    table, P = {}, []
+
+    def index(p):
+        key = tuple(np.round(p, 12))
+        if key not in table:
+            table[key] = len(P)
+            P.append(p)
+        return table[key]
+
+    def line(corners):
+        out = []
+        for a, b in zip(corners[:-1], corners[1:]):
+            a, b = np.asarray(a, float), np.asarray(b, float)
+            k = max(int(np.ceil(np.linalg.norm(b - a) / step)), 1)
+            out += [index(a + (b - a) * t) for t in np.arange(k) / k]
+        return out + [index(np.asarray(corners[-1], float))]
+
+    a, b, c = (1, 1), (1 + d, 1), (1, 1 + 2 * d)
+    bottom, top = (1.5 + d, 0), (0.5 + d, 2)
+    ring = line([(0, 0), (1, 0), bottom, (2, 0), (2, 1), (2, 2), (1, 2), top, (0, 2), (0, 1), (0, 0)])
+    curves = [Curve(ring, boundary=True), Curve(line([(0, 1), a, b, (2, 1)])),
+              Curve(line([(1, 0), a, c, (1, 2)])), Curve(line([bottom, b, c, top]))]
+    P = np.c_[np.array(P), np.zeros(len(P))]
+    return CurveNetwork(P, np.tile([0.0, 0.0, 1.0], (len(P), 1)), curves)

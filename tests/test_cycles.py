@@ -330,20 +330,45 @@ def test_the_bunny_cut_by_five_planes_a_side_is_traced():
     assert cyc.euler_characteristic == 2
 
 
-def test_two_curves_on_one_straight_path_between_two_nodes_are_named():
+def _square_with_a_shared_span(own_samples: bool):
     """Curves 1 and 2 cross the square [0,2]^2 and both pass through P = (0.9, 1) and
-    Q = (1.1, 1) with no sample between: between the two nodes both are the same straight line,
-    the patch between them has no area, and the error says so instead of calling them a
-    crossing at too small an angle."""
+    Q = (1.1, 1); with ``own_samples`` each has a sample of its own at (1, 1) between them,
+    else none. Returns the network and the input points of P and Q."""
     s = np.linspace(0, 2, 21)[:-1]
     ring = np.concatenate([np.c_[s, 0 * s], np.c_[2 + 0 * s, s], np.c_[2 - s, 2 + 0 * s], np.c_[0 * s, 2 - s]])
-    inner = np.array([[0.45, 1], [0.9, 1], [1.1, 1], [1.55, 1], [0.95, 0.5], [1.05, 1.5]])
+    inner = np.array([[0.45, 1], [0.9, 1], [1.1, 1], [1.55, 1], [0.95, 0.5], [1.05, 1.5], [1, 1], [1, 1]])
     P = np.c_[np.concatenate([ring, inner]), np.zeros(len(ring) + len(inner))]
     n = len(ring)  # (1,0), (2,1), (1,2), (0,1) are ring points 10, 30, 50, 70
     p, q = n + 1, n + 2
-    curves = [Curve(np.r_[np.arange(n), 0], boundary=True), Curve([70, n, p, q, n + 3, 30]),
-              Curve([10, n + 4, p, q, n + 5, 50])]
-    net = CurveNetwork(P, np.tile([0.0, 0.0, 1.0], (len(P), 1)), curves)
+    between = ([n + 6], [n + 7]) if own_samples else ([], [])
+    curves = [Curve(np.r_[np.arange(n), 0], boundary=True), Curve([70, n, p, *between[0], q, n + 3, 30]),
+              Curve([10, n + 4, p, *between[1], q, n + 5, 50])]
+    return CurveNetwork(P, np.tile([0.0, 0.0, 1.0], (len(P), 1)), curves), p, q
+
+
+def test_two_curves_on_one_straight_path_between_two_nodes_share_its_segment():
+    """With no sample between P and Q, both curves are the same straight line there: one
+    segment, kept once (resample's joined runs), so the four patches around it are traced and
+    the flat square is surfaced as the plane, its area 4 (the ring's splines round its corners
+    outwards, by up to 6e-4)."""
+    import curvejax
+
+    net, p, q = _square_with_a_shared_span(own_samples=False)
+    rs, cyc = traced(net, 0.1)
+    check_halfedge_usage(rs, cyc)
+    between = [s for s in rs.segments if {int(s.samples[0]), int(s.samples[-1])} == {p, q}]
+    assert len(between) == 1 and len(cyc.halfedges) == 4
+    s = curvejax.surface(net, spacing=0.1)
+    assert np.abs(s.vertices[:, 2]).max() == 0.0
+    e1, e2 = (s.vertices[s.faces[:, k]] - s.vertices[s.faces[:, 0]] for k in (1, 2))
+    assert np.isclose(np.abs(np.cross(e1, e2)[:, 2]).sum() / 2, 4.0, rtol=1e-4)
+
+
+def test_two_curves_on_one_path_with_samples_of_their_own_are_named():
+    """Each curve has its own sample at (1, 1) between P and Q: two segments on one path, not
+    one shared, and the patch between them has no area; the error says so instead of calling
+    them a crossing at too small an angle."""
+    net, p, q = _square_with_a_shared_span(own_samples=True)
     with pytest.raises(NetworkError, match=rf"curves [12] and [12] both run from node {p} to node {q} "
                                            r"\(0\.2 long\) along the same path, so the patch between them "
                                            "has no area") as raised:

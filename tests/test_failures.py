@@ -15,7 +15,7 @@ from typing import Callable
 
 import numpy as np
 import pytest
-from helpers import MALFORMED, band_with_close_nodes, bridged_squares, circle_net, edit, lens
+from helpers import MALFORMED, bridged_squares, circle_net, edit, lens
 
 import curvejax
 from curvejax import examples
@@ -90,9 +90,6 @@ FAILURES = [
     Failure("curve-bridging-two-patches", lambda get: bridged_squares(), NetworkError,
             "{path}, line 43: a segment of curve 2 (between nodes 6 and 30) has the same patch on both "
             "sides", ("--spacing", "0.1")),
-    Failure("folded-patch-fallback-fails", lambda get: band_with_close_nodes(), NetworkError,
-            "{path}: patch 0 (the cycle through nodes 0, 200 along curves 0, 1): laid flat on a circle",
-            ("--spacing", "0.05")),
     Failure("spacing-too-fine-for-curves", lambda get: examples.sphere(spacing=0.3), OptionError,
             "spacing 1e-05 would put about 1.89e+06 vertices on the curves alone; use a spacing of "
             "0.00355 or more", ("--spacing", "1e-5")),

@@ -268,3 +268,38 @@ def test_spline_far_longer_than_its_samples_is_refused():
                                                r"its samples is 3.12 times as long as they are.*longest "
                                                r"step is from point 0 to point 1: check those"):
             resample(net, 0.1)
+
+
+def test_nodes_far_closer_than_the_spacing_are_joined_into_one():
+    """Three curves crossing a flat square pairwise at nodes 1e-4 to 2.2e-4 apart: at spacing
+    0.1 (NODE_MERGE of it: 1e-3) the three are one node, the smallest input point among them,
+    every curve through it; the surface is the plane to the last bit and no face is degenerate.
+    At spacing 0.005 (tolerance 5e-5) they stay three nodes."""
+    from helpers import near_triple_crossing
+
+    import curvejax
+    from curvejax.resample import NODE_MERGE
+
+    net = near_triple_crossing(d=1e-4)
+    P = net.points
+    close = [i for i in net.nodes if np.linalg.norm(P[i, :2] - [1, 1]) < 1e-3]
+    assert len(close) == 3 and 1e-4 < NODE_MERGE * 0.1 and 2.3e-4 < 1e-3
+    rs = resample(net, 0.1)
+    assert rs.n_nodes == len(net.nodes) - 2
+    kept = min(close)
+    assert kept in rs.node_points and not set(close) - {kept} & set(rs.node_points)
+    k = int(np.flatnonzero(rs.node_points == kept)[0])
+    assert np.array_equal(rs.points[k], P[kept])
+    through = {s.curve for s in rs.segments if k in (s.start, s.end)}
+    assert through == {1, 2, 3}
+    assert all(np.isin(s.samples[[0, -1]], rs.node_points).all() for s in rs.segments)
+
+    s = curvejax.surface(net, spacing=0.1)
+    assert np.abs(s.vertices[:, 2]).max() == 0.0
+    e1 = s.vertices[s.faces[:, 1]] - s.vertices[s.faces[:, 0]]
+    e2 = s.vertices[s.faces[:, 2]] - s.vertices[s.faces[:, 0]]
+    assert np.abs(np.cross(e1, e2)[:, 2]).min() > 1e-3 * 0.1**2
+    # the square's area (the ring's splines round its corners outwards, by up to 6e-4)
+    assert np.isclose(np.abs(np.cross(e1, e2)[:, 2]).sum() / 2, 4.0, rtol=1e-4)
+
+    assert resample(net, 0.005).n_nodes == len(net.nodes)

@@ -347,9 +347,16 @@ def test_a_loop_that_cannot_be_developed_goes_on_the_circle():
     assert len(faces) > 62
 
 
-def test_folded_patch_whose_circle_fails_names_its_cycle():
+def test_folded_patch_whose_circle_fails_names_its_cycle(monkeypatch):
     """On the fallback circle, the 1e-8 curve is shorter than Triangle's snapping grid: its two
-    nodes would be one vertex. The error names the patch by its nodes and curves."""
+    nodes would be one vertex. The error names the patch by its nodes and curves. Resampling
+    now makes them one node (closer than ``resample.NODE_MERGE`` of the spacing), and the band
+    is one boundary loop, developed flat; with the joining switched off the error is met."""
+    from curvejax import resample
+
+    with pytest.warns(UserWarning, match="folded"):
+        assert discretize(band_with_close_nodes(), 0.05).tessellation.fallback == (0,)
+    monkeypatch.setattr(resample, "NODE_MERGE", 0.0)
     with pytest.raises(NetworkError) as e:
         discretize(band_with_close_nodes(), 0.05)
     assert str(e.value).startswith(
@@ -529,16 +536,26 @@ def test_a_face_of_three_collinear_curve_vertices_is_refused():
     _check_flat(np.array([[0, 1, 4]]), X, "patch 7", str, 0.01)  # a free corner: not the curves' face
 
 
-def test_three_sections_meeting_far_closer_than_the_spacing_are_named():
-    """The bunny cut by five evenly spaced planes a side (offset -0.011): at four times its
-    default spacing, Triangle joins nodes 56 and 54 (2.9e-5 apart on a straight segment, the
-    spacing 0.031) and the vertex next to them in a face with no shape, whose cotangents made
-    the solve's matrix non-finite ('the matrix may be singular'). It is now refused with the
-    nodes named; at 1.5x the default spacing the same network is tessellated."""
+def test_three_sections_meeting_far_closer_than_the_spacing_are_one_node():
+    """The bunny cut by five evenly spaced planes a side (offset -0.011): three sections cross
+    within 3e-5 of one point. At four times the default spacing (0.031) Triangle joined nodes
+    56 and 54 (2.9e-5 apart on a straight segment) and the vertex next to them in a face with no
+    shape, whose cotangents made the solve's matrix non-finite ('the matrix may be singular');
+    until this version that was refused, naming the nodes. Closer than ``NODE_MERGE`` of the
+    spacing, they are now one node (54, the smaller input point), and the surface at four times
+    the spacing is as close to the bunny as at the default: RMS 0.250% of the diagonal there
+    (the paper's one-shot 0.282%), 0.248% at the default spacing."""
+    import curvejax
+    from curvejax import examples as ex
+    from curvejax.metrics import percent_distance
+
     net = bunny_five_planes()
     h = net.median_spacing()
-    with pytest.raises(NetworkError, match=r"patch 76 .*: its boundary vertices node 56, node 54, a vertex of "
-                                           r"curve 6 lie on one straight line 2\.9e-05 long"):
-        discretize(net, 4 * h)
+    assert np.linalg.norm(net.points[54] - net.points[56]) < 1e-2 * 4 * h
     with pytest.warns(UserWarning, match="folded"):
-        assert len(discretize(net, 1.5 * h).tessellation.F) > 0
+        s = curvejax.surface(net, spacing=4 * h)
+        nodes = discretize(net, 4 * h).resampling.node_points
+    assert 54 in nodes and 56 not in nodes
+    V, F = ex._sample_mesh("bunny")
+    d = percent_distance(s.vertices, V, F)
+    assert np.sqrt(np.mean(d**2)) < 0.27
