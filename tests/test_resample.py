@@ -303,3 +303,21 @@ def test_nodes_far_closer_than_the_spacing_are_joined_into_one():
     assert np.isclose(np.abs(np.cross(e1, e2)[:, 2]).sum() / 2, 4.0, rtol=1e-4)
 
     assert resample(net, 0.005).n_nodes == len(net.nodes)
+
+
+def test_the_differentiable_map_of_a_network_with_joined_nodes():
+    """The three near-concurrent crossings of the flat square, joined at spacing 0.1: the map
+    from input normals gives ``surface``'s vertices, its gradient matches central differences,
+    and the two joined nodes' own normals (which no resampled vertex uses) get none of it."""
+    from helpers import gradient_against_central_differences, near_triple_crossing
+
+    import curvejax
+
+    net = near_triple_crossing(d=1e-4)
+    fn, n0 = curvejax.normals_to_vertices(net, spacing=0.1)
+    np.testing.assert_array_equal(np.asarray(fn(n0)), curvejax.surface(net, spacing=0.1).vertices)
+    g, _, gap = gradient_against_central_differences(fn, n0, 1e-5)
+    assert gap < 1e-6
+    close = sorted(i for i in net.nodes if np.linalg.norm(net.points[i, :2] - [1, 1]) < 1e-3)
+    g = np.abs(np.asarray(g)[close]).sum(1)
+    assert g[0] > 1e-3 and g[1] == g[2] == 0.0
