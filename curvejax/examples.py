@@ -7,7 +7,8 @@ resampling stage has real work to do, with a median sample spacing equal to ``sp
 Networks: :func:`sphere`, :func:`ellipsoid`, :func:`torus`; their perturbations
 :func:`perturb_normals` and :func:`add_noise`. Networks cut from meshes by planes, with the mesh
 as their truth: :func:`section_network`, and the real shapes of the README's table,
-:func:`real_shape` (:data:`REAL_SHAPES`). Meshes (for :func:`curvejax.surface_mesh` and
+:func:`real_shape` (:data:`REAL_SHAPES`), and the meshes of pymeshlab's samples that they and the
+density study are cut from, :func:`sample_mesh` (:data:`SAMPLE_SHAPES`). Meshes (for :func:`curvejax.surface_mesh` and
 the curvature estimators): :func:`tube` (Figure 1) and :func:`irregular_ellipsoid` (Figure 3),
 with the ellipsoid's exact :func:`ellipsoid_normals` and :func:`ellipsoid_mean_curvature`.
 """
@@ -751,7 +752,7 @@ def real_shape(name: str, data=None) -> tuple[CurveNetwork, MeshTruth]:
         return net, MeshTruth(V, F, _area_normals(V, F), name)
     if name not in _SECTIONS:
         raise OptionError(f"unknown real shape {name!r}; choose one of {', '.join(map(repr, REAL_SHAPES))}")
-    V, F = _sample_mesh(name)
+    V, F = sample_mesh(name)
     lo, hi = V.min(0), V.max(0)
     planes = axis_planes(**{a: [lo[i] + f * (hi[i] - lo[i]) for f in _SECTIONS[name][a]]
                             for i, a in enumerate("xyz")})
@@ -780,8 +781,18 @@ def _area_normals(V, F):
                                   igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_AREA)
 
 
-def _sample_mesh(name: str):
-    """The truth mesh ``(V, F)`` of a shape made from pymeshlab's sample meshes."""
+#: The shapes :func:`sample_mesh` makes from pymeshlab's sample meshes: those of
+#: :data:`REAL_SHAPES` that come from them, and two closed ones that only
+#: ``experiments/density.py`` cuts (a bone, elongated; an airplane, with thin wings).
+SAMPLE_SHAPES = ("bunny", "bunny-bored", "cow-front", "bone", "airplane")
+
+
+def sample_mesh(name: str):
+    """The truth mesh ``(V, F)`` of a shape of :data:`SAMPLE_SHAPES`, made from pymeshlab's
+    sample meshes."""
+    if name not in SAMPLE_SHAPES:
+        raise OptionError(f"unknown sample shape {name!r}; choose one of "
+                          f"{', '.join(map(repr, SAMPLE_SHAPES))}")
     try:
         import pymeshlab
         from threadpoolctl import threadpool_limits
@@ -815,6 +826,20 @@ def _sample_mesh(name: str):
                 ms.meshing_isotropic_explicit_remeshing(targetlen=pymeshlab.PercentageValue(0.5),
                                                         featuredeg=180.0)
                 ms.apply_coord_taubin_smoothing(stepsmoothnum=20)
+    elif name in ("bone", "airplane"):
+        import igl
+
+        ms.load_new_mesh(os.path.join(folder, "bone.ply" if name == "bone" else "airplane.obj"))
+        # both files list vertices that no face uses (359 and 1617), which the subdivision keeps
+        ms.meshing_remove_unreferenced_vertices()
+        m = ms.current_mesh()
+        # Loop subdivision smooths the coarse triangles into a truth that curves between the
+        # samples, as spot's: the bone twice (1513 to 24178 vertices), the airplane once (5400
+        # to 21594)
+        V, F = igl.loop(m.vertex_matrix().astype(float), m.face_matrix().astype(np.int64),
+                        2 if name == "bone" else 1)[:2]
+        ms = pymeshlab.MeshSet()
+        ms.add_mesh(pymeshlab.Mesh(vertex_matrix=V, face_matrix=F))
     else:  # cow-front
         import igl
 

@@ -4,9 +4,10 @@ oriented samples, against the mesh they came from.
 
     python experiments/density.py [--quick] [--out DIR]
 
-Each shape of :data:`SHAPES` (pymeshlab's sample meshes, as ``examples.real_shape`` makes them)
-is cut by ``k`` planes a side (:data:`PLANES`), at the fractions ``(i + 1/2) / k + offset`` of
-its bounding box along each axis (``examples.even_planes``), every third edge crossing a sample
+Each shape of :data:`SHAPES` (pymeshlab's sample meshes, ``examples.SAMPLE_SHAPES``: the
+bunnies as ``examples.real_shape`` makes them, the bone and the airplane Loop-subdivided) is
+cut by ``k`` planes a side (:data:`PLANES`), at the fractions ``(i + 1/2) / k + offset`` of its
+bounding box along each axis (``examples.even_planes``), every third edge crossing a sample
 (``examples.section_network``). Two plane sets per ``k``, shifted by the two :data:`OFFSETS`,
 show how much a figure depends on where the planes fall. Every network is surfaced at its own
 default spacing; Poisson runs at ``baselines``' defaults (the depth and point weight that
@@ -38,7 +39,7 @@ import curvejax  # noqa: E402
 from curvejax import examples, metrics  # noqa: E402
 from curvejax.errors import CurvejaxError  # noqa: E402
 
-SHAPES = ("bunny", "bunny-bored")
+SHAPES = ("bunny", "bunny-bored", "bone", "airplane")
 PLANES, QUICK_PLANES = (3, 4, 5, 6, 7, 8, 9), (4, 6)
 OFFSETS, QUICK_OFFSETS = (-0.011, 0.013), (0.013,)
 METHODS = ("ours", "paper", "biharmonic", "poisson")
@@ -95,7 +96,7 @@ def run(quick: bool, out: Path):
     counts, offsets = (QUICK_PLANES, QUICK_OFFSETS) if quick else (PLANES, OFFSETS)
     rows = []
     for shape in shapes:
-        V, F = examples._sample_mesh(shape)
+        V, F = examples.sample_mesh(shape)
         N = examples._area_normals(V, F)
         for k, offset in tqdm([(k, o) for k in counts for o in offsets], desc=f"density {shape}"):
             rows.append(row_for(shape, V, F, N, k, offset))

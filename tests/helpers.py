@@ -175,7 +175,7 @@ def bunny_five_planes():
     from curvejax import examples as ex
 
     pytest.importorskip("pymeshlab")
-    V, F = ex._sample_mesh("bunny")
+    V, F = ex.sample_mesh("bunny")
     return ex.section_network(V, F, ex.even_planes(V, 5, -0.011), every=3, name="bunny")[0]
 
 

@@ -271,3 +271,20 @@ def test_even_planes_are_evenly_spaced_in_the_box_and_shifted_by_the_offset():
     np.testing.assert_allclose(P[:4, 3], [0.25, 0.75, 1.25, 1.75])
     np.testing.assert_allclose(P[4:8, 3], [-0.75, -0.25, 0.25, 0.75])
     np.testing.assert_allclose(ex.even_planes(V, 4, 0.01)[8:, 3], [2.54, 3.54, 4.54, 5.54])
+
+
+@pytest.mark.parametrize("name, vertices", [("bone", 24178), ("airplane", 21594)])
+def test_the_bone_and_the_airplane_are_closed_meshes_of_genus_zero(name, vertices):
+    """Without the vertices that no face of the files uses, Loop-subdivided (the bone twice,
+    the airplane once): every edge between two faces, V - E + F = 2, every vertex on a face."""
+    pytest.importorskip("pymeshlab")
+    V, F = ex.sample_mesh(name)
+    assert len(V) == vertices and np.array_equal(np.unique(F), np.arange(len(V)))
+    E = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
+    _, count = np.unique(E, axis=0, return_counts=True)
+    assert (count == 2).all() and len(V) - len(count) + len(F) == 2
+
+
+def test_an_unknown_sample_shape_is_refused_with_the_names():
+    with pytest.raises(OptionError, match="unknown sample shape 'teapot'; choose one of 'bunny'"):
+        ex.sample_mesh("teapot")

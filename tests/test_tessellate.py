@@ -556,6 +556,6 @@ def test_three_sections_meeting_far_closer_than_the_spacing_are_one_node():
         s = curvejax.surface(net, spacing=4 * h)
         nodes = discretize(net, 4 * h).resampling.node_points
     assert 54 in nodes and 56 not in nodes
-    V, F = ex._sample_mesh("bunny")
+    V, F = ex.sample_mesh("bunny")
     d = percent_distance(s.vertices, V, F)
     assert np.sqrt(np.mean(d**2)) < 0.27
