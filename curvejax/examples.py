@@ -7,10 +7,11 @@ resampling stage has real work to do, with a median sample spacing equal to ``sp
 Networks: :func:`sphere`, :func:`ellipsoid`, :func:`torus`; their perturbations
 :func:`perturb_normals` and :func:`add_noise`. Networks cut from meshes by planes, with the mesh
 as their truth: :func:`section_network`, and the real shapes of the README's table,
-:func:`real_shape` (:data:`REAL_SHAPES`), and the meshes of pymeshlab's samples that they and the
-density study are cut from, :func:`sample_mesh` (:data:`SAMPLE_SHAPES`). Meshes (for :func:`curvejax.surface_mesh` and
-the curvature estimators): :func:`tube` (Figure 1) and :func:`irregular_ellipsoid` (Figure 3),
-with the ellipsoid's exact :func:`ellipsoid_normals` and :func:`ellipsoid_mean_curvature`.
+:func:`real_shape` (:data:`REAL_SHAPES`); the meshes of pymeshlab's samples that they and the
+density study are cut from, :func:`sample_mesh` (:data:`SAMPLE_SHAPES`). Meshes (for
+:func:`curvejax.surface_mesh` and the curvature estimators): :func:`tube` (Figure 1) and
+:func:`irregular_ellipsoid` (Figure 3), with the ellipsoid's exact :func:`ellipsoid_normals` and
+:func:`ellipsoid_mean_curvature`.
 """
 
 from __future__ import annotations
@@ -830,12 +831,11 @@ def sample_mesh(name: str):
         import igl
 
         ms.load_new_mesh(os.path.join(folder, "bone.ply" if name == "bone" else "airplane.obj"))
-        # both files list vertices that no face uses (359 and 1617), which the subdivision keeps
+        # both files list vertices that no face uses, which the subdivision would keep
         ms.meshing_remove_unreferenced_vertices()
         m = ms.current_mesh()
-        # Loop subdivision smooths the coarse triangles into a truth that curves between the
-        # samples, as spot's: the bone twice (1513 to 24178 vertices), the airplane once (5400
-        # to 21594)
+        # Loop subdivision (the bone's coarser mesh twice) smooths the triangles into a truth
+        # that curves between the samples, as spot's
         V, F = igl.loop(m.vertex_matrix().astype(float), m.face_matrix().astype(np.int64),
                         2 if name == "bone" else 1)[:2]
         ms = pymeshlab.MeshSet()

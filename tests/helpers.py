@@ -183,8 +183,6 @@ def near_triple_crossing(d=1e-4, step=0.1):
     """A flat network on ``[0,2]^2`` (its boundary tagged, normals ``+z``) cut by ``y = 1``,
     ``x = 1`` and the line through ``(1 + d, 1)`` and ``(1, 1 + 2d)``: three curves that cross
     pairwise at three nodes ``d`` to ``2.2 d`` apart, sampled every ``step`` or less."""
-    from curvejax.network import Curve, CurveNetwork
-
     table, P = {}, []
 
     def index(p):

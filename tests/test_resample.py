@@ -283,7 +283,8 @@ def test_nodes_far_closer_than_the_spacing_are_joined_into_one():
     net = near_triple_crossing(d=1e-4)
     P = net.points
     close = [i for i in net.nodes if np.linalg.norm(P[i, :2] - [1, 1]) < 1e-3]
-    assert len(close) == 3 and 1e-4 < NODE_MERGE * 0.1 and 2.3e-4 < 1e-3
+    apart = [np.linalg.norm(P[i] - P[j]) for i in close for j in close if i < j]
+    assert len(close) == 3 and NODE_MERGE * 0.005 < min(apart) and max(apart) < NODE_MERGE * 0.1
     rs = resample(net, 0.1)
     assert rs.n_nodes == len(net.nodes) - 2
     kept = min(close)
