@@ -30,3 +30,17 @@ def test_quick_run_more_sections_bring_every_surface_closer(tmp_path):
         assert r["ours_rms"] < r["paper_rms"] < r["biharmonic_rms"]
     assert six["ours_rms"] < 1.05 * six["poisson_rms"]
     assert (tmp_path / "density.csv").is_file() and (tmp_path / "density.md").is_file()
+
+
+@pytest.mark.slow
+def test_the_bone_cut_by_four_planes_a_side_beats_poisson_by_twice():
+    """The bone of pymeshlab's samples, four planes a side (offset 0.013): ours is 0.34x
+    Poisson's RMS in the README's table, and no round is taken (ours is the paper's surface)."""
+    pytest.importorskip("pymeshlab")
+    from curvejax import examples
+
+    V, F = examples.sample_mesh("bone")
+    row = DENSITY["row_for"]("bone", V, F, examples._area_normals(V, F), 4, 0.013)
+    assert "error" not in row
+    assert row["ours_rms"] < 0.5 * row["poisson_rms"]
+    assert row["ours_rms"] == row["paper_rms"] < row["biharmonic_rms"]
