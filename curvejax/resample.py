@@ -164,23 +164,21 @@ def _joined_runs(runs, points: np.ndarray, spacing: float) -> list:
     such straight segments between the same two nodes, both boundary or both not, the first is
     kept. ``loop``: whether the segment's own samples close on themselves, its spline's end
     condition, which a contraction does not change."""
-    parent: dict[int, int] = {}
+    from scipy.cluster.hierarchy import DisjointSet
 
-    def root(i):
-        while parent.get(i, i) != i:
-            i = parent[i]
-        return i
-
+    joined = DisjointSet()
     for _, _, s, _ in runs:
-        short = np.linalg.norm(points[s[0]] - points[s[-1]]) < NODE_MERGE * spacing
-        if len(s) == 2 and s[0] != s[1] and short:
-            a, b = sorted((root(int(s[0])), root(int(s[1]))))
-            parent[b] = a
+        a, b = int(s[0]), int(s[-1])
+        if len(s) == 2 and a != b and np.linalg.norm(points[a] - points[b]) < NODE_MERGE * spacing:
+            joined.add(a)
+            joined.add(b)
+            joined.merge(a, b)
+    node = {i: min(group) for group in joined.subsets() for i in group}
     out, straight = [], set()
     for ci, curve, s, loop in runs:
-        if parent:
+        if node:
             s = s.copy()
-            s[0], s[-1] = root(int(s[0])), root(int(s[-1]))
+            s[0], s[-1] = node.get(int(s[0]), s[0]), node.get(int(s[-1]), s[-1])
         if len(s) == 2:
             key = (min(s), max(s), curve.boundary)
             if s[0] == s[1] or key in straight:
