@@ -337,9 +337,16 @@ def even_planes(V: np.ndarray, k: int, offset: float = 0.0) -> np.ndarray:
     """``(3k,4)`` planes (:func:`axis_planes`' rows): ``k`` per axis at the fractions
     ``(i + 1/2) / k + offset`` of the bounding box of ``V (n,3)``, the section planes of a
     study of section density (``experiments/density.py``)."""
-    lo, hi = V.min(0), V.max(0)
     at = (np.arange(k) + 0.5) / k + offset
-    return axis_planes(**{a: lo[i] + at * (hi[i] - lo[i]) for i, a in enumerate("xyz")})
+    return _box_planes(V, {a: at for a in "xyz"})
+
+
+def _box_planes(V: np.ndarray, fractions: dict) -> np.ndarray:
+    """:func:`axis_planes` at ``fractions[a]`` (a sequence per axis ``a`` of ``"xyz"``) of the
+    bounding box of ``V (n,3)`` along each axis."""
+    lo, hi = V.min(0), V.max(0)
+    return axis_planes(**{a: [lo[i] + f * (hi[i] - lo[i]) for f in fractions[a]]
+                          for i, a in enumerate("xyz")})
 
 
 def section_network(V: np.ndarray, F: np.ndarray, planes, normals: np.ndarray | None = None,
@@ -754,10 +761,8 @@ def real_shape(name: str, data=None) -> tuple[CurveNetwork, MeshTruth]:
     if name not in _SECTIONS:
         raise OptionError(f"unknown real shape {name!r}; choose one of {', '.join(map(repr, REAL_SHAPES))}")
     V, F = sample_mesh(name)
-    lo, hi = V.min(0), V.max(0)
-    planes = axis_planes(**{a: [lo[i] + f * (hi[i] - lo[i]) for f in _SECTIONS[name][a]]
-                            for i, a in enumerate("xyz")})
-    return section_network(V, F, planes, _area_normals(V, F), every=3, name=name)
+    return section_network(V, F, _box_planes(V, _SECTIONS[name]), _area_normals(V, F), every=3,
+                           name=name)
 
 
 def real_shapes(names=REAL_SHAPES, data=None) -> dict[str, tuple[CurveNetwork, MeshTruth]]:

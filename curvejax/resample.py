@@ -133,6 +133,7 @@ def resample(net: CurveNetwork, spacing: float) -> Resampling:
     count = len(nodes)
     segments = []
     for (ci, curve, samples, _), spline in zip(runs, splines):
+        # a segment whose two nodes were joined is a loop now, and gets a loop's intervals
         W = _segment_resampling(spline, spacing, _is_loop(samples))
         inner = np.arange(count, count + len(W) - 2)
         count += len(inner)
