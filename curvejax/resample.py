@@ -3,7 +3,9 @@
 Each curve is split at its nodes into *segments*. Along each segment, positions and normals are
 fitted with cubic splines over the chord-length parameter of the input samples and evaluated at
 points uniformly spaced in the spline's arc length. Nodes stay exactly where they were and are
-shared by all their segments.
+shared by all their segments. A cluster of consecutive samples far tighter than the steps
+beside it (:data:`SAMPLE_MERGE`) is fitted as one sample, their mean (:func:`_sample_groups`):
+a spline through them would overshoot beside them.
 
 Two kinds of segment bound no patch that a mesh at the spacing could have, and are joined before
 resampling (:func:`_joined_runs`): one with no sample between its nodes and shorter than
@@ -44,6 +46,10 @@ MIN_INTERVALS, MIN_LOOP_INTERVALS = 2, 3
 #: that meet there is far below what the mesh resolves, and laid flat its boundary is a straight
 #: line.
 NODE_MERGE = 0.01
+#: Consecutive samples of a segment that lie within this fraction of the steps beside them are
+#: fitted as one, their mean (:func:`_sample_groups`): the spline through them would overshoot
+#: (``experiments/fig6.py``, the lilium).
+SAMPLE_MERGE = 0.2
 
 
 @dataclass(frozen=True)
@@ -51,7 +57,8 @@ class Segment:
     """A piece of curve ``curve`` between two adjacent nodes.
 
     ``samples (k,)`` are the input point indices from the start node to the end node, both
-    included (a node joined into another, :data:`NODE_MERGE`, is given as that one);
+    included (a node joined into another, :data:`NODE_MERGE`, is given as that one; samples
+    fitted as their node, :data:`SAMPLE_MERGE`, left out);
     ``vertices (r,)`` the resampled vertex ids, likewise from node to node; ``length`` its arc
     length.
     """
@@ -111,6 +118,10 @@ def resample(net: CurveNetwork, spacing: float) -> Resampling:
     is_node[net.nodes] = True
     runs = [(ci, curve, samples, _is_loop(samples)) for ci, curve in enumerate(net.curves)
             for samples in _split_at_nodes(curve.indices, curve.closed, is_node)]
+    # the samples beside a node that are fitted as the node: a segment left with none between its
+    # nodes is one that _joined_runs may join
+    runs = [(ci, curve, samples[np.concatenate(_sample_groups(net.points[samples]))], loop)
+            for ci, curve, samples, loop in runs]
     runs = _joined_runs(runs, net.points, spacing)
     ends = np.zeros(len(net.points), dtype=bool)
     ends[[r[2][k] for r in runs for k in (0, -1)]] = True
@@ -119,9 +130,10 @@ def resample(net: CurveNetwork, spacing: float) -> Resampling:
     node_vid[nodes] = np.arange(len(nodes))
     # The splines first (their cost does not depend on the spacing): the size guard needs their
     # arc length, which an outlying sample can make far longer than the samples' polyline.
-    splines = [_segment_spline(net.points[samples], loop) for _, _, samples, loop in runs]
-    for (ci, _, samples, _), spline in zip(runs, splines):
-        _check_stretch(ci, samples, spline)
+    merged = [_merged_samples(net.points[samples]) for _, _, samples, _ in runs]
+    splines = [_segment_spline(A @ net.points[samples], loop) for (_, _, samples, loop), A in zip(runs, merged)]
+    for (ci, _, samples, _), spline, A in zip(runs, splines, merged):
+        _check_stretch(ci, samples[A.indices[A.indptr[:-1]]], spline)  # each fitted sample's first
     length = sum(s.arc[-1] for s in splines)
     if length / spacing > MAX_VERTICES / 8:
         raise SpacingError(
@@ -132,9 +144,9 @@ def resample(net: CurveNetwork, spacing: float) -> Resampling:
     rows, cols, vals = [np.arange(len(nodes))], [nodes], [np.ones(len(nodes))]
     count = len(nodes)
     segments = []
-    for (ci, curve, samples, _), spline in zip(runs, splines):
+    for (ci, curve, samples, _), spline, A in zip(runs, splines, merged):
         # a segment whose two nodes were joined is a loop now, and gets a loop's intervals
-        W = _segment_resampling(spline, spacing, _is_loop(samples))
+        W = np.asarray(_segment_resampling(spline, spacing, _is_loop(samples)) @ A)
         inner = np.arange(count, count + len(W) - 2)
         count += len(inner)
         r, c = np.nonzero(W[1:-1])
@@ -209,6 +221,53 @@ class _Spline(NamedTuple):
     basis: CubicSpline
     fine: np.ndarray
     arc: np.ndarray
+
+
+def _sample_groups(X: np.ndarray, ratio: float = None) -> list[np.ndarray]:
+    """The samples ``X (k,3)`` of one segment that its splines are fitted to, as groups of
+    indices, in order. A group is a cluster of consecutive samples whose polyline is shorter
+    than ``ratio`` (default :data:`SAMPLE_MERGE`) times the shorter of the two steps beside it
+    (at an end of the segment: the one step beside it and the segment's median step): far
+    tighter than the sampling around it, unlike a run of evenly close samples. The clusters
+    are those of single linkage (the shortest steps joined first), the largest that pass. A
+    group that holds an end of the segment (a node) is that end alone, its other samples left
+    out, so that the node stays exact. Reversing the samples reverses the groups (ties in length
+    are broken by the steps' midpoints): the fit does not depend on the curve's direction."""
+    ratio = SAMPLE_MERGE if ratio is None else ratio
+    k = len(X)
+    step = np.linalg.norm(np.diff(X, axis=0), axis=1)
+    arc = np.concatenate([[0.0], np.cumsum(step)])
+    beside = np.concatenate([[np.inf], step, [np.inf]])  # beside[j]: the step that ends at sample j
+    typical = np.median(step)
+    first, last = np.arange(k), np.arange(k)  # each cluster's first and last sample, at its ends
+    group = np.arange(k)  # the first sample of the largest cluster that passed, for each sample
+    mid = 0.5 * (X[1:] + X[:-1])
+    for i in np.lexsort((mid[:, 2], mid[:, 1], mid[:, 0], step)):
+        a, b = first[i], last[i + 1]
+        first[b], last[a] = a, b
+        # a cluster at an end of the segment has one neighbour, and the segment's typical step
+        # besides (else the samples after a node far off the curve would be one cluster); the
+        # whole segment has none and stays as it is
+        bound = min(beside[a], beside[b + 1], typical if a == 0 or b == k - 1 else np.inf)
+        if arc[b] - arc[a] < ratio * bound < np.inf:
+            group[a:b + 1] = a
+    groups = np.split(np.arange(k), np.flatnonzero(np.diff(group)) + 1)
+    groups[0], groups[-1] = groups[0][:1], groups[-1][-1:]
+    return groups
+
+
+def _merged_samples(X: np.ndarray, ratio: float = None) -> sp.csr_matrix:
+    """``A (k',k)``: the samples ``X (k,3)`` of one segment as its splines are fitted to them
+    (``A @ X``, and ``A @ normals`` alike), each of :func:`_sample_groups` the mean of its
+    samples. Rows sum to one, so the fit stays linear in the samples' values. A cubic spline
+    through two samples far closer together than their neighbours turns the difference of their
+    values into a slope that it carries over the neighbouring intervals: a sensor that pauses
+    while it turns records samples a few hundredths of a spacing apart with normals degrees
+    apart, and the normals' spline then swings by tens of degrees beside them."""
+    groups = _sample_groups(X, ratio)
+    rows = np.repeat(np.arange(len(groups)), [len(g) for g in groups])
+    vals = np.concatenate([np.full(len(g), 1.0 / len(g)) for g in groups])
+    return sp.csr_matrix((vals, (rows, np.concatenate(groups))), shape=(len(groups), len(X)))
 
 
 def _segment_spline(X: np.ndarray, loop: bool) -> _Spline:

@@ -11,10 +11,8 @@ networks: Table 1's sphere (0.1 down to 0.00625, about 340k vertices), the 4x4 t
 as the paper's one-shot surface (``refine=0``; the default refines, ``refine.py``). ``--only NAME...`` runs some of them.
 ``--quick`` starts at twice the spacing and skips the lilium.
 
-Measured: order about 2 on the sphere and the ellipsoid, 1.4 on the torus; the lilium's
-sequence is not monotone (0.025, 0.015, 0.030, 0.0075): there formula (1)'s target grows like
-``1/h`` next to the interior curves (``|h|`` up to 12, 37, 80 at h = 0.05, 0.025, 0.0125), where
-the input normals ``N*`` and the normals of ``V*`` differ by 60 to 75 degrees.
+The fitted orders (``fitted_order``) are printed at the end; ``paper_figs/fig6.csv`` holds the
+committed run, which the README quotes.
 
 Writes DIR/fig6.csv (per network and level: spacing, vertices, Hausdorff distance to the next
 mesh, the observed order ``log2(d_{i-1} / d_i)``, the distance to the analytic surface where

@@ -227,8 +227,10 @@ def cut_lilium(tmp_path, lilium, ending: str):
 
 def test_cut_file_that_still_surfaces_warns(tmp_path, capsys, lilium):
     """Cut between two indices, curve 2 stops at 34, a sample of curve 0: a valid-looking network,
-    surfaced (status 0), with one warning: the folded patches were developed flat, and the last
-    line has no line break, the curve on it maybe incomplete."""
+    surfaced (status 0), with one warning: the folded patch was put on a circle (its boundary's
+    development folds too, since the sensor's pauses on curve 2 are fitted as single samples;
+    before that the development held), and the last line has no line break, the curve on it
+    maybe incomplete."""
     path = cut_lilium(tmp_path, lilium, " 344 34")
     out = tmp_path / "cut.obj"
     assert main(["surface", str(path), "-o", str(out)]) == 0
@@ -236,7 +238,7 @@ def test_cut_file_that_still_surfaces_warns(tmp_path, capsys, lilium):
     cut = ("line 409, the file's last, ends without a line break, as a file cut short does: if it "
            "was, curve 2 on that line is incomplete; check the end of the file")
     assert err == [f"warning: {path}: patches [0] folded when projected on their planes and were "
-                   f"laid flat by developing their boundaries instead; the surface there may be poor ({cut})"]
+                   f"embedded on a circle instead; the surface there may be poor ({cut})"]
     assert out.stat().st_size > 0
 
 

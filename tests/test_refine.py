@@ -102,8 +102,8 @@ def test_sphere_takes_no_round_and_keeps_the_paper_surface(monkeypatch):
 
 def test_lilium_refined_is_closer_to_its_reference(shared):
     """The lilium's V* is far from the petal: rounds are taken, and the mean distance to the
-    reference (rigidly aligned) falls from 0.73% of its diagonal to under 0.3%, the largest
-    from 6.6% to under 4% (issue 16's targets: 0.4% and 4%): the default, against the paper's
+    reference (rigidly aligned) falls from 0.74% of its diagonal to under 0.3%, the largest
+    from 7.0% to under 4% (issue 16's targets: 0.4% and 4%): the default, against the paper's
     surface (``refine=0``)."""
     net, truth = examples.real_shape("lilium", shared / "data")
     one = curvejax.surface(net, refine=0)
@@ -112,7 +112,7 @@ def test_lilium_refined_is_closer_to_its_reference(shared):
     d0 = metrics.percent_distance(one.vertices, truth.vertices, truth.faces)
     d1 = metrics.percent_distance(refined.vertices, truth.vertices, truth.faces)
     assert d0.mean() > 0.7 and d0.max() > 6
-    assert d1.mean() < 0.3 and d1.max() < 4  # measured 0.26% and 3.2%
+    assert d1.mean() < 0.3 and d1.max() < 4  # measured 0.23% and 2.3%
     # the curves stay where they are (hard constraints)
     c = refined.constrained
     np.testing.assert_array_equal(refined.vertices[c], one.vertices[c])
@@ -201,3 +201,14 @@ def test_cow_front_takes_its_round_measured_against_the_network_size():
         return np.sqrt(np.mean(metrics.percent_distance(s.vertices, truth.vertices, truth.faces) ** 2))
 
     assert rms(default) < rms(paper) - 0.004  # 0.342% -> 0.338% of the diagonal
+
+
+@pytest.mark.slow
+def test_lilium_meshes_converge_as_the_spacing_halves(lilium):
+    """Figure 6 on the lilium with the default rounds: the Hausdorff distance between the
+    meshes at spacings 0.05 and 0.025 is under 0.03 and that between 0.025 and 0.0125 under
+    half of it (measured 0.0225 and 0.0087). With the samples of the sensor's pauses fitted
+    one by one (``resample.SAMPLE_MERGE`` 0) they were 0.053 and 0.134: no convergence."""
+    meshes = [curvejax.surface(lilium, spacing=h) for h in (0.05, 0.025, 0.0125)]
+    d = [metrics.hausdorff(a.vertices, a.faces, b.vertices, b.faces) for a, b in zip(meshes, meshes[1:])]
+    assert d[0] < 0.03 and d[1] < 0.5 * d[0]

@@ -322,3 +322,78 @@ def test_the_differentiable_map_of_a_network_with_joined_nodes():
     close = sorted(i for i in net.nodes if np.linalg.norm(net.points[i, :2] - [1, 1]) < 1e-3)
     g = np.abs(np.asarray(g)[close]).sum(1)
     assert g[0] > 1e-3 and g[1] == g[2] == 0.0
+
+
+# -- samples far closer together than their neighbours (a sensor that pauses) ------------------
+
+
+def paused_circle(pause_turn_deg=3.0, k=60):
+    """The unit circle in the xy-plane, ``k`` evenly spaced samples, normals tilted from +z
+    towards the outward radial by ``phi(t) = 0.3 sin 2t``; at sample 20 the sensor pauses:
+    two more samples 1e-4 rad further along, their normals turned by -+``pause_turn_deg``
+    about the tangent from the exact ones (the first at -, the last at +)."""
+
+    def normal(t, phi):
+        return np.stack([np.sin(phi) * np.cos(t), np.sin(phi) * np.sin(t), np.cos(phi)], 1)
+
+    t = 2 * np.pi * np.arange(k) / k
+    t = np.sort(np.concatenate([t, t[20] + np.array([1e-4, 2e-4])]))
+    phi = 0.3 * np.sin(2 * t)
+    phi[20:23] += np.deg2rad(pause_turn_deg) * np.array([-1.0, 0.0, 1.0])
+    P = np.stack([np.cos(t), np.sin(t), 0 * t], 1)
+    return CurveNetwork(P, normal(t, phi), [Curve(np.r_[np.arange(k + 2), 0], boundary=True)]), normal
+
+
+def test_a_sensor_pause_does_not_swing_the_resampled_normals(monkeypatch):
+    """Three samples 1e-4 rad apart, normals 3 degrees apart each, between neighbours 0.1 rad
+    away: fitted as one sample (their mean, whose normal is the exact one), the resampled
+    normals stay within 0.01 degrees of the exact field everywhere (measured 0.0008). The cubic
+    spline through all three swung by 86.8 degrees beside them (``SAMPLE_MERGE`` 0)."""
+    import curvejax.resample as R
+
+    net, normal = paused_circle()
+
+    def worst_degrees():
+        rs = resample(net, 0.05)
+        t = np.arctan2(rs.points[:, 1], rs.points[:, 0])
+        exact = normal(t, 0.3 * np.sin(2 * t))
+        return np.degrees(np.arccos(np.clip(np.sum(rs.normals * exact, 1), -1, 1))).max()
+
+    assert worst_degrees() < 0.01
+    monkeypatch.setattr(R, "SAMPLE_MERGE", 0.0)
+    assert worst_degrees() > 30
+
+
+def test_merged_samples_keep_the_ends_and_leave_even_runs():
+    """``_merged_samples``: a cluster far tighter than the steps beside it is one row, the mean; a
+    cluster at an end (a node) is that end alone; a run of evenly close samples, however close,
+    is left as it is; rows sum to one; reversing the samples reverses the groups."""
+    from curvejax.resample import _merged_samples
+
+    x = np.concatenate([[0.0, 0.001], [0.5, 0.501, 0.502], 1.0 + 0.015 * np.arange(20), [1.6, 1.6005]])
+    X = np.stack([x, 0 * x, 0 * x], 1)
+    A = _merged_samples(X).toarray()
+    np.testing.assert_allclose(A.sum(1), 1.0)
+    assert A.shape == (23, len(x))
+    assert A[0, 0] == 1.0 and A[-1, -1] == 1.0  # the end nodes exact, their close neighbours dropped
+    np.testing.assert_allclose((A @ X)[1, 0], 0.501)  # the three around 0.5: their mean
+    np.testing.assert_array_equal((A @ X)[2:-1, 0], x[5:25])  # the even run: every sample
+    np.testing.assert_array_equal(_merged_samples(X[::-1]).toarray(), A[::-1, ::-1])
+
+
+def test_lilium_curve_normals_follow_its_samples(lilium):
+    """The lilium's sensor paused at a few points: three samples 0.5% of the median spacing
+    apart, normals 4-5 degrees apart, between steps of 1.3 spacings. Fitted as one, every
+    resampled normal is within 16 degrees of one of its two nearest input samples' normals
+    (measured 10.3 at the default spacing and 14.8 at half of it, beside node 0, where a step of
+    0.13 spacings lies between steps of 1.6 and 0.25); the spline through the pauses' samples had
+    put normals 70.7 and 71.2 degrees off both."""
+    from scipy.spatial import cKDTree
+
+    N = normalize(np.asarray(lilium.normals))
+    tree = cKDTree(lilium.points)
+    for h in (lilium.median_spacing(), 0.5 * lilium.median_spacing()):
+        rs = resample(lilium, h)
+        nearest = tree.query(rs.points, k=2)[1]
+        cos = np.einsum("ikj,ij->ik", N[nearest], rs.normals).max(1)
+        assert np.degrees(np.arccos(np.clip(cos, -1, 1))).max() < 16.0
