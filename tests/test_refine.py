@@ -207,7 +207,7 @@ def test_cow_front_takes_its_round_measured_against_the_network_size():
 def test_lilium_meshes_converge_as_the_spacing_halves(lilium):
     """Figure 6 on the lilium with the default rounds: the Hausdorff distance between the
     meshes at spacings 0.05 and 0.025 is under 0.03 and that between 0.025 and 0.0125 under
-    half of it (measured 0.0225 and 0.0087). With the samples of the sensor's pauses fitted
+    half of it (measured 0.0200 and 0.0078). With the samples of the sensor's pauses fitted
     one by one (``resample.SAMPLE_MERGE`` 0) they were 0.053 and 0.134: no convergence."""
     meshes = [curvejax.surface(lilium, spacing=h) for h in (0.05, 0.025, 0.0125)]
     d = [metrics.hausdorff(a.vertices, a.faces, b.vertices, b.faces) for a, b in zip(meshes, meshes[1:])]
