@@ -223,7 +223,7 @@ class _Spline(NamedTuple):
     arc: np.ndarray
 
 
-def _sample_groups(X: np.ndarray, ratio: float = None) -> list[np.ndarray]:
+def _sample_groups(X: np.ndarray, ratio: float | None = None) -> list[np.ndarray]:
     """The samples ``X (k,3)`` of one segment that its splines are fitted to, as groups of
     indices, in order. A group is a cluster of consecutive samples whose polyline is shorter
     than ``ratio`` (default :data:`SAMPLE_MERGE`) times the shorter of the two steps beside it
@@ -256,7 +256,7 @@ def _sample_groups(X: np.ndarray, ratio: float = None) -> list[np.ndarray]:
     return groups
 
 
-def _merged_samples(X: np.ndarray, ratio: float = None) -> sp.csr_matrix:
+def _merged_samples(X: np.ndarray, ratio: float | None = None) -> sp.csr_matrix:
     """``A (k',k)``: the samples ``X (k,3)`` of one segment as its splines are fitted to them
     (``A @ X``, and ``A @ normals`` alike), each of :func:`_sample_groups` the mean of its
     samples. Rows sum to one, so the fit stays linear in the samples' values. A cubic spline
