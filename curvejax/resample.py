@@ -223,17 +223,16 @@ class _Spline(NamedTuple):
     arc: np.ndarray
 
 
-def _sample_groups(X: np.ndarray, ratio: float | None = None) -> list[np.ndarray]:
+def _sample_groups(X: np.ndarray) -> list[np.ndarray]:
     """The samples ``X (k,3)`` of one segment that its splines are fitted to, as groups of
     indices, in order. A group is a cluster of consecutive samples whose polyline is shorter
-    than ``ratio`` (default :data:`SAMPLE_MERGE`) times the shorter of the two steps beside it
+    than :data:`SAMPLE_MERGE` times the shorter of the two steps beside it
     (at an end of the segment: the one step beside it and the segment's median step): far
     tighter than the sampling around it, unlike a run of evenly close samples. The clusters
     are those of single linkage (the shortest steps joined first), the largest that pass. A
     group that holds an end of the segment (a node) is that end alone, its other samples left
     out, so that the node stays exact. Reversing the samples reverses the groups (ties in length
     are broken by the steps' midpoints): the fit does not depend on the curve's direction."""
-    ratio = SAMPLE_MERGE if ratio is None else ratio
     k = len(X)
     step = np.linalg.norm(np.diff(X, axis=0), axis=1)
     arc = np.concatenate([[0.0], np.cumsum(step)])
@@ -249,14 +248,14 @@ def _sample_groups(X: np.ndarray, ratio: float | None = None) -> list[np.ndarray
         # besides (else the samples after a node far off the curve would be one cluster); the
         # whole segment has none and stays as it is
         bound = min(beside[a], beside[b + 1], typical if a == 0 or b == k - 1 else np.inf)
-        if arc[b] - arc[a] < ratio * bound < np.inf:
+        if arc[b] - arc[a] < SAMPLE_MERGE * bound < np.inf:
             group[a:b + 1] = a
     groups = np.split(np.arange(k), np.flatnonzero(np.diff(group)) + 1)
     groups[0], groups[-1] = groups[0][:1], groups[-1][-1:]
     return groups
 
 
-def _merged_samples(X: np.ndarray, ratio: float | None = None) -> sp.csr_matrix:
+def _merged_samples(X: np.ndarray) -> sp.csr_matrix:
     """``A (k',k)``: the samples ``X (k,3)`` of one segment as its splines are fitted to them
     (``A @ X``, and ``A @ normals`` alike), each of :func:`_sample_groups` the mean of its
     samples. Rows sum to one, so the fit stays linear in the samples' values. A cubic spline
@@ -264,7 +263,7 @@ def _merged_samples(X: np.ndarray, ratio: float | None = None) -> sp.csr_matrix:
     values into a slope that it carries over the neighbouring intervals: a sensor that pauses
     while it turns records samples a few hundredths of a spacing apart with normals degrees
     apart, and the normals' spline then swings by tens of degrees beside them."""
-    groups = _sample_groups(X, ratio)
+    groups = _sample_groups(X)
     rows = np.repeat(np.arange(len(groups)), [len(g) for g in groups])
     vals = np.concatenate([np.full(len(g), 1.0 / len(g)) for g in groups])
     return sp.csr_matrix((vals, (rows, np.concatenate(groups))), shape=(len(groups), len(X)))
