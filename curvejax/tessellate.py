@@ -4,9 +4,10 @@ Each cycle is projected onto its plane (mean position, mean unit normal of its r
 points) and triangulated by Shewchuk's Triangle with quality triangles, an area bound from the
 spacing ``h``, and no Steiner points on the boundary, so that neighbouring patches share exactly
 the curve vertices. When the projection is not a simple counter-clockwise polygon (it folds
-over), the cycle is instead laid flat by developing its boundary (:func:`_developed`: its
+over), or its mesh squeezes the surface's fold into an edge of no length (:func:`_squeezes`),
+the cycle is instead laid flat by developing its boundary (:func:`_developed`: its
 turning in the surface's tangent planes, edge lengths kept as far as closing allows), or where
-that folds or cannot be triangulated, on a circle by arc length; the patch is listed in
+that folds, squeezes or cannot be triangulated, on a circle by arc length; the patch is listed in
 ``Tessellation.fallback``. A patch that cannot be triangulated any of these ways (its boundary
 vertices coincide once laid flat, or Triangle's mesh is not bounded by the polygon), or whose
 mesh joins three curve vertices on one straight line in a face (:func:`_check_flat`), raises a
@@ -44,6 +45,10 @@ _AREA_PER_VERTEX = 0.85
 #: A face of three curve vertices with an angle under this (radians) is flat, to rounding: its
 #: cotangent, 1e6 or more, would swamp the Laplacian (:func:`_check_flat`).
 FLAT_ANGLE = 1e-6
+#: A layout whose mesh joins two curve vertices that are not neighbours along the loop, in a
+#: face with a free vertex, by an edge shorter than this fraction of their distance in space
+#: has squeezed the patch (:func:`_squeezes`): it is laid flat as a folded one.
+MIN_CHORD_RATIO = 0.005
 
 
 @dataclass(frozen=True)
@@ -135,11 +140,13 @@ def tessellate(rs: Resampling, cycles: Cycles, layout=None) -> Tessellation:
             patch, uv = replace(patch, fallback=False, laid="given"), np.asarray(given, float)
             points, local = _triangulate(uv, area, what, "given", name)
             projected[pi] = (patch, uv)
-        elif not (patch.fallback or _folds(uv)):
-            points, local = _triangulate(uv, area, what, "plane", name)
         else:
-            patch, uv, points, local = _laid_flat(rs.points[loop], rs.normals[loop], patch, area, what, name)
-            projected[pi] = (patch, uv)
+            meshed = None if patch.fallback or _folds(uv) else _triangulate(uv, area, what, "plane", name)
+            if meshed is not None and not _squeezes(*meshed, rs.points[loop]):
+                points, local = meshed
+            else:
+                patch, uv, points, local = _laid_flat(rs.points[loop], rs.normals[loop], patch, area, what, name)
+                projected[pi] = (patch, uv)
         _check_flat(local, rs.points[loop], what, name, rs.spacing,
                     lambda i, loop=loop: int(rs.node_points[loop[i]]) if loop[i] < rs.n_nodes else None)
         inner = points[len(loop) :]
@@ -212,14 +219,16 @@ def _project(X: np.ndarray, N: np.ndarray) -> tuple[Patch, np.ndarray]:
 def _laid_flat(X: np.ndarray, N: np.ndarray, patch: Patch, area: float, what: str, name):
     """A folded patch's loop ``X (k,3)`` with normals ``N (k,3)`` laid flat and triangulated:
     ``(patch, uv (k,2), points, faces)``, developed (:func:`_developed`) where that gives a simple
-    polygon that Triangle meshes, else on the circle (whose errors are raised)."""
+    polygon that Triangle meshes without squeezing it (:func:`_squeezes`), else on the circle
+    (whose errors are raised)."""
     uv = _developed(X, N)
     if uv is not None and not _folds(uv):
         try:
-            return (replace(patch, fallback=True, laid="developed"), uv,
-                    *_triangulate(uv, area, what, "developed", name))
+            meshed = _triangulate(uv, area, what, "developed", name)
         except NetworkError:
-            pass
+            meshed = None
+        if meshed is not None and not _squeezes(*meshed, X):
+            return replace(patch, fallback=True, laid="developed"), uv, *meshed
     uv = _circle(X)
     return replace(patch, fallback=True, laid="circle"), uv, *_triangulate(uv, area, what, "circle", name)
 
@@ -375,6 +384,33 @@ def _bounded_by(t: np.ndarray, seg: np.ndarray, n: int) -> bool:
 def _folds(uv: np.ndarray) -> bool:
     """Whether the projected loop ``uv (k,2)`` is not a simple counter-clockwise polygon."""
     return _signed_area(uv) <= 0 or _self_intersects(uv)
+
+
+def _squeezes(points: np.ndarray, faces: np.ndarray, X: np.ndarray) -> bool:
+    """Whether the mesh ``points (k+j,2), faces (t,3)`` of a loop laid flat (its ``k`` vertices
+    first, at ``X (k,3)`` in space) joins two loop vertices that are not neighbours along it, in
+    a face with a free vertex, by an edge shorter than :data:`MIN_CHORD_RATIO` of their
+    distance in space.
+
+    A projection can fold the surface over without folding its boundary: a curve that turns
+    away from the plane comes back along itself, seen from the plane's normal. Triangle then
+    joins two of its vertices, far apart on the surface, by an edge all but of no length; the
+    face across it has an angle near zero at its free vertex, whose cotangent swamps the
+    Laplacian, and the biharmonic energy throws ``V*`` off the shape (on the bored bunny, with
+    normals inferred from its curves: an edge 0.0005 of its length in space, and a ``V*`` 130% of
+    the diagonal off). Faces of three curve vertices are left out: they take their own triangle
+    for the weights where they are squeezed (``model.planar_corners``).
+    """
+    k = len(X)
+    with_free = faces[(faces >= k).any(axis=1)]
+    a = with_free.ravel()
+    b = np.roll(with_free, -1, axis=1).ravel()
+    chord = (a < k) & (b < k)
+    a, b = a[chord], b[chord]
+    chord = ((a - b) % k > 1) & ((b - a) % k > 1)
+    a, b = a[chord], b[chord]
+    flat = np.linalg.norm(points[a] - points[b], axis=1)
+    return bool((flat < MIN_CHORD_RATIO * np.linalg.norm(X[a] - X[b], axis=1)).any())
 
 
 def _signed_area(uv: np.ndarray) -> float:

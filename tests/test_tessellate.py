@@ -22,7 +22,7 @@ from curvejax.network import Curve, CurveNetwork
 from curvejax.model import discretize
 from curvejax.resample import MAX_VERTICES, resample
 from curvejax.tessellate import (_check_flat, _circle, _developed, _folds, _laid_flat, _project, _self_intersects,
-                                 _signed_area, _triangulate, tessellate)
+                                 _signed_area, _squeezes, _triangulate, tessellate)
 
 TABLE1_SPACING = 0.0255
 
@@ -365,6 +365,95 @@ def test_folded_patch_whose_circle_fails_names_its_cycle(monkeypatch):
     assert "merge nodes that nearly coincide" in str(e.value)
     # 1e-4 apart they are distinct vertices, and the circle works.
     assert discretize(band_with_close_nodes(1e-4), 0.05).tessellation.fallback == (0,)
+
+
+def test_a_chord_of_no_length_in_a_face_with_a_free_vertex_squeezes_the_patch():
+    """A hexagon laid flat pinched at its waist: loop vertices 1 and 4, 2 apart in space, lie
+    ``2 delta`` apart in the plane, and two faces join them to a free vertex. Under
+    ``MIN_CHORD_RATIO`` (0.005) of their distance that is a squeeze; at 0.1 it is not. The same
+    chord in faces of three curve vertices only is left to ``model.planar_corners``, and a
+    short edge between neighbours along the loop is no chord."""
+    def pinched(delta):
+        return np.array([[-2, -1], [0, -delta], [2, -1], [2, 1], [0, delta], [-2, 1], [-1, 0], [1, 0]])
+
+    X = np.array([[-2, 0, -1], [0, 0, -1], [2, 0, -1], [2, 0, 1], [0, 0, 1], [-2, 0, 1.0]])
+    faces = np.array([[0, 1, 6], [1, 4, 6], [4, 5, 6], [5, 0, 6], [1, 2, 7], [2, 3, 7], [3, 4, 7], [4, 1, 7]])
+    for delta, squeezed in ((1e-4, True), (0.1, False)):
+        assert _squeezes(pinched(delta), faces, X) is squeezed
+    uv = pinched(1e-4)
+    curve_faces = np.array([[0, 1, 4], [4, 5, 0], [1, 2, 3], [3, 4, 1]])
+    assert not _squeezes(uv, curve_faces, X)
+    # vertices 0 and 1 nearly coincide in the plane, but they are neighbours along the loop
+    uv_short = uv.copy()
+    uv_short[0] = uv[1] + [-1e-4, 0]
+    assert not _squeezes(uv_short, np.array([[0, 1, 6]]), X)
+
+
+def chord_ratios(d) -> dict:
+    """Per patch of the discretisation ``d``, the least ratio of an edge's planar length to
+    its length in space, over the edges that join two curve vertices not neighbours along the
+    patch's loop in a face with a free vertex."""
+    t, rs = d.tessellation, d.resampling
+    least = {}
+    for p, loop in enumerate(d.cycles.loops):
+        at = {int(v): i for i, v in enumerate(loop)}
+        mine = t.face_patch == p
+        for f, uv in zip(t.F[mine], t.uv[mine]):
+            if (f < t.n_constrained).all():
+                continue
+            for c in range(3):
+                a, b = int(f[c]), int(f[(c + 1) % 3])
+                if a in at and b in at and (at[a] - at[b]) % len(loop) not in (1, len(loop) - 1):
+                    ratio = np.linalg.norm(uv[c] - uv[(c + 1) % 3]) / np.linalg.norm(rs.points[a] - rs.points[b])
+                    least[p] = min(least.get(p, np.inf), ratio)
+    return least
+
+
+def test_patches_whose_projection_squeezes_a_chord_are_laid_flat_otherwise(monkeypatch, torus):
+    """The torus's patches on the inside of the tube turn away from their planes: their
+    projected meshes shorten chords to 0.576 of their length in space (measured), the outer
+    ones to none or to 1. With ``MIN_CHORD_RATIO`` raised past that, exactly those patches are
+    laid flat otherwise (the default's 0.005 leaves every torus patch on its plane)."""
+    from curvejax import tessellate as tess_module
+
+    assert torus.tessellation.fallback == ()
+    least = chord_ratios(torus)
+    inner = sorted(p for p, r in least.items() if r < 0.7)
+    assert len(inner) == 8 and min(least.values()) > 0.5
+    with pytest.warns(UserWarning, match="folded"):
+        monkeypatch.setattr(tess_module, "MIN_CHORD_RATIO", 0.7)
+        t = discretize(ex.torus(), 0.3).tessellation
+    assert t.fallback == tuple(inner)
+    assert {t.patches[p].laid for p in inner} <= {"developed", "circle"}
+    monkeypatch.setattr(tess_module, "MIN_CHORD_RATIO", 0.5)
+    assert discretize(ex.torus(), 0.3).tessellation.fallback == ()
+
+
+@pytest.mark.slow
+def test_bored_bunny_with_inferred_normals_is_not_thrown_off_by_a_squeezed_patch():
+    """The case that found the squeeze (``experiments/nonormals.py``): the bored bunny's normals
+    inferred from its curves with the ``residual`` objective, surfaced at twice its median
+    spacing. Patch 21's projection does not fold, but it brings two of its curve vertices, 0.026
+    apart on the bunny, within 1.4e-5 of each other, and Triangle joins them to a free vertex;
+    ``V*`` went 130% of the diagonal off and the paper's surface had an RMS error of 8.22% and a
+    largest of 129%. Developed, the patch gives 0.384% and 2.86% (measured)."""
+    pytest.importorskip("pymeshlab")
+    import warnings
+
+    import curvejax
+    from curvejax import metrics
+    from curvejax.normal_inference import infer_normals
+
+    net, truth = ex.real_shape("bunny-bored")
+    h = 2.0 * net.median_spacing()
+    fn, _ = curvejax.normals_to_vertices(net, spacing=h)
+    given = net.with_normals(infer_normals(net, "residual", steps=40, fn=fn).normals)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        s = curvejax.surface(given, spacing=h, refine=0)
+    assert 21 in s.fallback
+    d = metrics.percent_distance(s.vertices, truth.vertices, truth.faces)
+    assert np.sqrt(np.mean(d**2)) < 0.5 and d.max() < 4.0
 
 
 def test_triangle_splitting_a_crossing_boundary_is_an_error():
