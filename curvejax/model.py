@@ -287,6 +287,7 @@ def build_model(problem: Problem, options: Options = Options(), many_solves: boo
         interpolant1 = propagation1.interpolant()
         V_star = propagate(interpolant1, X_c)
         interpolant1.check(X_c, V_star[c:], "position propagation")
+        _check_overshoot(problem, np.asarray(V_star))
         clock("propagate")
     else:  # a refinement round (refine.py): the current surface stands for V*
         V_star = jnp.asarray(initial, dtype=jnp.float64)
@@ -391,6 +392,39 @@ def _refined(model: Model, normals_in: jax.Array, V: jax.Array, N_star: jax.Arra
     """``model.rounds`` from the paper's surface ``V (n,3)``, ``N* (n,3)`` and ``h (n,)``:
     ``(V, N*, h)`` (``refine.refined``)."""
     return refined(model.rounds, V, normalize(model.S @ normals_in), N_star, h)
+
+
+#: ``V*`` may leave the curve vertices' bounding box by at most this fraction of its diagonal
+#: (:func:`_check_overshoot`).
+MAX_OVERSHOOT = 0.25
+
+
+def _check_overshoot(problem: Problem, V_star: np.ndarray):
+    """Refuse a ``V* (n,3)`` that leaves the bounding box of the curve vertices by more than
+    :data:`MAX_OVERSHOOT` of its diagonal. ``V*`` interpolates the curves alone, whatever the
+    normals, and the biharmonic energy overshoots them by little: by at most 0.029 of the
+    diagonal (the airplane cut by three planes a side) on the README's networks at 0.5-2.5x
+    their spacings and on the 56 plane sets of its section density study (measured with a
+    script outside the package). Further out, the
+    planar Laplacian of a patch is degenerate (as a squeezed projection's was,
+    ``tessellate._squeezes``: 1.34 of the diagonal), and no surface made from ``V*`` is right."""
+    lo, hi = problem.X_c.min(axis=0), problem.X_c.max(axis=0)
+    diag = float(np.linalg.norm(hi - lo))
+    out = np.linalg.norm(np.maximum(0.0, np.maximum(lo - V_star, V_star - hi)), axis=1)
+    v = int(np.argmax(out))
+    if out[v] <= MAX_OVERSHOOT * diag:
+        return
+    if problem.face_patch is None:
+        where = f"vertex {v}"
+    else:
+        patches = np.unique(problem.face_patch[(problem.F == v).any(axis=1)])
+        where = f"a free vertex of patch {', '.join(map(str, patches))}"
+    raise SolveError(
+        f"the biharmonic surface V* leaves the curves' bounding box by {out[v] / diag:.3g} of its "
+        f"diagonal at {where}: that patch's planar Laplacian is degenerate, so no surface made "
+        "from it would be right; check the curves and the normals around it (a patch that all "
+        "but folds when projected), or try another spacing"
+    )
 
 
 def _check_final(model: Model, H, V):

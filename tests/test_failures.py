@@ -214,6 +214,30 @@ def test_cg_not_converged_through_the_cli(tmp_path, capsys):
     assert main(argv + ["--solver", "direct"]) == 0
 
 
+def test_biharmonic_surface_far_outside_its_curves_is_refused(tmp_path, capsys, monkeypatch):
+    """``V*`` of the tilted ellipsoid's sections leaves their bounding box by 0.00896 of its
+    diagonal at spacing 0.1 (measured), far under ``model.MAX_OVERSHOOT`` (0.25), and surfaces. With the bound
+    set under that, the same network is refused as a degenerate layout would be: one error
+    line naming the patch, status 2, no output (the real case, a squeezed projection that
+    ``tessellate`` now lays flat otherwise, is in tests/test_tessellate.py, slow)."""
+    from curvejax import model
+
+    net = examples.tilted_ellipsoid()[0]
+    path = tmp_path / "tilted.net"
+    write_net(path, net)
+    out = tmp_path / "out.obj"
+    argv = ["surface", str(path), "--spacing", "0.1", "--refine", "0", "-o", str(out)]
+    assert main(argv) == 0 and out.exists()
+    out.unlink()
+    monkeypatch.setattr(model, "MAX_OVERSHOOT", 0.005)
+    status, err = run_cli(argv, tmp_path, capsys)
+    assert status == 2 and len(err) == 1 and not out.exists()
+    assert re.match(r"error: the biharmonic surface V\* leaves the curves' bounding box by 0\.00896 of its "
+                    r"diagonal at a free vertex of patch \d: that patch's planar Laplacian is degenerate", err[0]), err[0]
+    with pytest.raises(SolveError, match="leaves the curves' bounding box"):
+        curvejax.normals_to_vertices(net, spacing=0.1)
+
+
 # -- files cut short, meshes, paths ------------------------------------------------------------
 
 

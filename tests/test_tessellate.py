@@ -430,13 +430,14 @@ def test_patches_whose_projection_squeezes_a_chord_are_laid_flat_otherwise(monke
 
 
 @pytest.mark.slow
-def test_bored_bunny_with_inferred_normals_is_not_thrown_off_by_a_squeezed_patch():
+def test_bored_bunny_with_inferred_normals_is_not_thrown_off_by_a_squeezed_patch(monkeypatch):
     """The case that found the squeeze (``experiments/nonormals.py``): the bored bunny's normals
     inferred from its curves with the ``residual`` objective, surfaced at twice its median
     spacing. Patch 21's projection does not fold, but it brings two of its curve vertices, 0.026
     apart on the bunny, within 1.4e-5 of each other, and Triangle joins them to a free vertex;
     ``V*`` went 130% of the diagonal off and the paper's surface had an RMS error of 8.22% and a
-    largest of 129%. Developed, the patch gives 0.384% and 2.86% (measured)."""
+    largest of 129%. Developed, the patch gives 0.384% and 2.86% (measured). Laid on its plane
+    as before, ``V*`` is refused (``model.MAX_OVERSHOOT``), not returned."""
     pytest.importorskip("pymeshlab")
     import warnings
 
@@ -454,6 +455,15 @@ def test_bored_bunny_with_inferred_normals_is_not_thrown_off_by_a_squeezed_patch
     assert 21 in s.fallback
     d = metrics.percent_distance(s.vertices, truth.vertices, truth.faces)
     assert np.sqrt(np.mean(d**2)) < 0.5 and d.max() < 4.0
+    from curvejax import tessellate as tess_module
+    from curvejax.errors import SolveError
+
+    monkeypatch.setattr(tess_module, "MIN_CHORD_RATIO", 0.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        with pytest.raises(SolveError, match=r"V\* leaves the curves' bounding box by 1\.\d+ of its diagonal "
+                                             r"at a free vertex of patch \d+"):
+            curvejax.surface(given, spacing=h, refine=0)
 
 
 def test_triangle_splitting_a_crossing_boundary_is_an_error():
