@@ -402,28 +402,33 @@ MAX_OVERSHOOT = 0.25
 def _check_overshoot(problem: Problem, V_star: np.ndarray):
     """Refuse a ``V* (n,3)`` that leaves the bounding box of the curve vertices by more than
     :data:`MAX_OVERSHOOT` of its diagonal. ``V*`` interpolates the curves alone, whatever the
-    normals, and the biharmonic energy overshoots them by little: by at most 0.029 of the
-    diagonal (the airplane cut by three planes a side) on the README's networks at 0.5-2.5x
-    their spacings and on the 56 plane sets of its section density study (measured with a
-    script outside the package). Further out, the
-    planar Laplacian of a patch is degenerate (as a squeezed projection's was,
-    ``tessellate._squeezes``: 1.34 of the diagonal), and no surface made from ``V*`` is right."""
+    normals, and the biharmonic energy overshoots them by little (README, "Squeezed
+    projections", for the figures). Far further out, the planar Laplacian is degenerate (as a
+    squeezed projection's was, ``tessellate._squeezes``), and no surface made from ``V*`` is
+    right. The error names the patch of the vertex furthest out and that of the narrowest
+    planar triangle, which may be its neighbour's: the biharmonic energy carries a huge weight
+    across the curves between them."""
     lo, hi = problem.X_c.min(axis=0), problem.X_c.max(axis=0)
     diag = float(np.linalg.norm(hi - lo))
     out = np.linalg.norm(np.maximum(0.0, np.maximum(lo - V_star, V_star - hi)), axis=1)
     v = int(np.argmax(out))
     if out[v] <= MAX_OVERSHOOT * diag:
         return
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cot = np.nan_to_num(np.abs(cotangents(problem.corners, np)), nan=np.inf).max(axis=1)
+    f = int(np.argmax(cot))
+    narrowest = np.degrees(np.arctan2(1.0, cot[f]))
     if problem.face_patch is None:
-        where = f"vertex {v}"
+        where, culprit = f"vertex {v}", f"face {f}"
     else:
         patches = np.unique(problem.face_patch[(problem.F == v).any(axis=1)])
         where = f"a free vertex of patch {', '.join(map(str, patches))}"
+        culprit = f"patch {problem.face_patch[f]}"
     raise SolveError(
         f"the biharmonic surface V* leaves the curves' bounding box by {out[v] / diag:.3g} of its "
-        f"diagonal at {where}: that patch's planar Laplacian is degenerate, so no surface made "
-        "from it would be right; check the curves and the normals around it (a patch that all "
-        "but folds when projected), or try another spacing"
+        f"diagonal at {where}, so no surface made from it would be right; the narrowest triangle "
+        f"laid flat, {narrowest:.2g} degrees, is in {culprit}: check the curves and the normals "
+        "around it (a patch that all but folds when projected), or try another spacing"
     )
 
 

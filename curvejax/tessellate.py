@@ -396,17 +396,17 @@ def _squeezes(points: np.ndarray, faces: np.ndarray, X: np.ndarray) -> bool:
     away from the plane comes back along itself, seen from the plane's normal. Triangle then
     joins two of its vertices, far apart on the surface, by an edge all but of no length; the
     face across it has an angle near zero at its free vertex, whose cotangent swamps the
-    Laplacian, and the biharmonic energy throws ``V*`` off the shape (on the bored bunny, with
-    normals inferred from its curves: an edge 0.0005 of its length in space, and a ``V*`` 130% of
-    the diagonal off). Faces of three curve vertices are left out: they take their own triangle
-    for the weights where they are squeezed (``model.planar_corners``).
+    Laplacian, and the biharmonic energy throws ``V*`` off the shape (found on the bored bunny
+    with normals inferred from its curves: README, "Squeezed projections"). Faces of three curve
+    vertices are left out: they take their own triangle for the weights where they are
+    squeezed (``model.planar_corners``).
     """
     k = len(X)
     with_free = faces[(faces >= k).any(axis=1)]
     a = with_free.ravel()
     b = np.roll(with_free, -1, axis=1).ravel()
-    chord = (a < k) & (b < k)
-    a, b = a[chord], b[chord]
+    on_loop = (a < k) & (b < k)
+    a, b = a[on_loop], b[on_loop]
     chord = ((a - b) % k > 1) & ((b - a) % k > 1)
     a, b = a[chord], b[chord]
     flat = np.linalg.norm(points[a] - points[b], axis=1)

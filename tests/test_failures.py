@@ -218,7 +218,7 @@ def test_biharmonic_surface_far_outside_its_curves_is_refused(tmp_path, capsys, 
     """``V*`` of the tilted ellipsoid's sections leaves their bounding box by 0.00896 of its
     diagonal at spacing 0.1 (measured), far under ``model.MAX_OVERSHOOT`` (0.25), and surfaces. With the bound
     set under that, the same network is refused as a degenerate layout would be: one error
-    line naming the patch, status 2, no output (the real case, a squeezed projection that
+    line naming the patches, status 2, no output (the real case, a squeezed projection that
     ``tessellate`` now lays flat otherwise, is in tests/test_tessellate.py, slow)."""
     from curvejax import model
 
@@ -233,7 +233,8 @@ def test_biharmonic_surface_far_outside_its_curves_is_refused(tmp_path, capsys, 
     status, err = run_cli(argv, tmp_path, capsys)
     assert status == 2 and len(err) == 1 and not out.exists()
     assert re.match(r"error: the biharmonic surface V\* leaves the curves' bounding box by 0\.00896 of its "
-                    r"diagonal at a free vertex of patch \d: that patch's planar Laplacian is degenerate", err[0]), err[0]
+                    r"diagonal at a free vertex of patch \d, so no surface made from it would be right; the "
+                    r"narrowest triangle laid flat, 30 degrees, is in patch \d: check the curves", err[0]), err[0]
     with pytest.raises(SolveError, match="leaves the curves' bounding box"):
         curvejax.normals_to_vertices(net, spacing=0.1)
 

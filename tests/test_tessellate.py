@@ -437,7 +437,8 @@ def test_bored_bunny_with_inferred_normals_is_not_thrown_off_by_a_squeezed_patch
     apart on the bunny, within 1.4e-5 of each other, and Triangle joins them to a free vertex;
     ``V*`` went 130% of the diagonal off and the paper's surface had an RMS error of 8.22% and a
     largest of 129%. Developed, the patch gives 0.384% and 2.86% (measured). Laid on its plane
-    as before, ``V*`` is refused (``model.MAX_OVERSHOOT``), not returned."""
+    as before, ``V*`` is refused (``model.MAX_OVERSHOOT``), not returned, and the error names
+    patch 21, whose planar triangle across the squeezed edge is the narrowest."""
     pytest.importorskip("pymeshlab")
     import warnings
 
@@ -462,7 +463,8 @@ def test_bored_bunny_with_inferred_normals_is_not_thrown_off_by_a_squeezed_patch
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
         with pytest.raises(SolveError, match=r"V\* leaves the curves' bounding box by 1\.\d+ of its diagonal "
-                                             r"at a free vertex of patch \d+"):
+                                             r"at a free vertex of patch \d+, .* the narrowest triangle laid "
+                                             r"flat, 0\.\d+ degrees, is in patch 21:"):
             curvejax.surface(given, spacing=h, refine=0)
 
 
