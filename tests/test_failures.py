@@ -207,10 +207,12 @@ def test_cg_not_converged_through_the_cli(tmp_path, capsys):
     write_net(path, lens(0.6, k=35))
     argv = ["surface", str(path), "--spacing", "0.025", "-o", str(tmp_path / "lens.obj")]
     status, err = run_cli(argv + ["--solver", "cg"], tmp_path, capsys)
-    assert status == 2 and len(err) == 1
+    # the lens's back patch folds when projected and is developed: a warning line comes first
+    assert status == 2 and [line.split(":")[0] for line in err] == ["warning", "error"], err
+    assert "patches [1] folded when projected" in err[0]
     # CG raises inside the compiled solve, before the host could check the residual
     assert re.match(r"error: the CG solve did not converge: it stopped at its limit of [0-9]+ "
-                    r"iterations \(relative tolerance 1e-12\); use solver='direct'", err[0]), err[0]
+                    r"iterations \(relative tolerance 1e-12\); use solver='direct'", err[1]), err[1]
     assert main(argv + ["--solver", "direct"]) == 0
 
 

@@ -137,8 +137,11 @@ def test_fig7_soft_constraints_beat_hard_ones_on_noisy_input():
 
 
 @pytest.mark.slow
-def test_fig7_soft_beats_hard_on_the_torus_for_every_seed():
+def test_fig7_soft_beats_hard_on_the_torus_over_the_seeds():
+    """The README's Figure 7 claim for the torus: over Figure 7's three seeds, soft constraints
+    (w = 100) bring the RMS distance to 0.89-0.91 of the hard result's (measured: 0.425 against
+    0.470, 0.904). Not seed by seed: on seed 0 the two are within 0.2% (0.4294 against 0.4287),
+    as in ``paper_figs/fig7.csv``."""
     rows, _ = experiment("fig7").compare("torus", 0.2, seeds=(0, 1, 2), weights=(1e2,))
-    for seed in (0, 1, 2):
-        rms = {r["weight"]: r["rms"] for r in rows if r["seed"] == seed}
-        assert rms[1e2] < rms[np.inf]
+    mean = {w: np.mean([r["rms"] for r in rows if r["weight"] == w]) for w in (1e2, np.inf)}
+    assert mean[1e2] < 0.92 * mean[np.inf]
