@@ -120,6 +120,27 @@ def lens(tilt_deg, k=20):
     return CurveNetwork(P, np.tile([0.0, 0.0, 1.0], (len(P), 1)), [Curve(ia), Curve(ib)])
 
 
+def grazing_sphere(degrees: float, spacing: float, seed: int = 0) -> CurveNetwork:
+    """Three great circles of the unit sphere, exact normals: the equator ``z = 0``, the same
+    circle turned by ``degrees`` about the x axis, which crosses it at ``(+-1, 0, 0)`` at that
+    angle, and the circle ``x = 0`` through both (6 nodes, 12 segments, 8 patches: four of
+    them slivers between the first two, ``sin(degrees)`` wide at most)."""
+    from curvejax.examples import _sample_network
+
+    c, s = np.cos(np.deg2rad(degrees)), np.sin(np.deg2rad(degrees))
+
+    def circle(a, b):  # t -> a cos t + b sin t, its normal itself
+        return lambda t: (np.outer(np.cos(t), a) + np.outer(np.sin(t), b),) * 2
+
+    nodes = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, c, s], [0, -c, -s]], float)
+    quarters = [0, np.pi / 2, np.pi, 3 * np.pi / 2, 2 * np.pi]
+    d = np.deg2rad(degrees)
+    curves = [(circle([1, 0, 0], [0, 1, 0]), 1.0, quarters, [0, 2, 1, 3, 0]),
+              (circle([1, 0, 0], [0, c, s]), 1.0, quarters, [0, 4, 1, 5, 0]),
+              (circle([0, 1, 0], [0, 0, 1]), 1.0, [0, d, np.pi, np.pi + d, 2 * np.pi], [2, 4, 3, 5, 2])]
+    return _sample_network(nodes, nodes, curves, spacing, seed)
+
+
 def wrapped_band(shear=1.5, k=200, reverse=False):
     """A boundary loop on the unit cylinder that wraps 300 degrees round it, sheared along the
     axis: ``theta = 150 + 150 cos(phi)`` degrees, ``z = 0.5 sin(phi) + shear cos(phi)``,

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from helpers import bridged_squares, bunny_five_planes, circle_net, lens
+from helpers import bridged_squares, bunny_five_planes, circle_net, grazing_sphere, lens
 
 from curvejax import examples as ex
 from curvejax.cycles import find_cycles
@@ -181,17 +181,39 @@ def test_bridge_between_two_loops_has_the_same_patch_on_both_sides():
 # -- ambiguous nodes -----------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("tilt", [0.0, 0.2])
-def test_curves_leaving_in_the_same_direction_are_ambiguous(tilt):
-    """The lens's two curves leave A along +x or 0.2 degrees apart. Each leaves along its first
-    edge, which the curve's curvature turns by about half the spacing in radians: at spacing
-    0.005 the two are 0.11 and 0.31 degrees apart, under ``MIN_NODE_ANGLE``; at 0.05, 1.37 and
-    1.56 degrees, the lens's corner at this spacing, and it is traced as the lens."""
+def test_curves_leaving_in_the_same_direction_are_ambiguous():
+    """The lens's two curves leave A tangent to each other, along +x. Each leaves along its
+    first edge, which the curve's curvature turns by about half the spacing in radians, the
+    parabola's twice the circle's: at spacing 0.0012 the two are 0.0012 degrees apart, under
+    ``MIN_NODE_ANGLE``; at 0.005, 0.11 degrees (measured), and it is traced as the lens, as it
+    is at 0.05 (1.37 degrees, the lens's corner at this spacing). Turned 0.2 degrees apart they
+    are 0.31 degrees apart at 0.005, refused until the bound was 0.5 degrees, and traced."""
     with pytest.raises(NetworkError, match=r"at node 0, curves [01] and [01] leave in the same direction .*ambiguous"):
-        traced(lens(tilt), 0.005)
-    rs, cyc = traced(lens(tilt), 0.05)
+        traced(lens(0.0), 0.0012)
+    for tilt, spacing in ((0.0, 0.005), (0.0, 0.05), (0.2, 0.005)):
+        rs, cyc = traced(lens(tilt), spacing)
+        check_halfedge_usage(rs, cyc)
+        assert [len(h) for h in cyc.halfedges] == [2, 2]
+
+
+@pytest.mark.parametrize("degrees", [0.3, 0.03])
+def test_curves_crossing_at_a_grazing_angle_surface_as_at_a_wide_one(degrees):
+    """Two great circles of the sphere crossing at 0.3 and 0.03 degrees (under the 0.5 degrees
+    that were refused until this bound) surface as closely as at 5 degrees: RMS distance from
+    the sphere 3.3e-4 and 3.3e-4 against 3.1e-4 at spacing 0.05 (measured). The four slivers
+    between the two are patches whose loops have that angle at their corner."""
+    import curvejax
+
+    def rms(degrees):
+        s = curvejax.surface(grazing_sphere(degrees, 0.05), spacing=0.05)
+        assert len(s.vertices) > 4000
+        return float(np.sqrt(np.mean((np.linalg.norm(s.vertices, axis=1) - 1) ** 2)))
+
+    rs, cyc = traced(grazing_sphere(degrees, 0.05), 0.05)
     check_halfedge_usage(rs, cyc)
-    assert [len(h) for h in cyc.halfedges] == [2, 2]
+    assert len(cyc.loops) == 8
+    grazing, wide = rms(degrees), rms(5.0)
+    assert grazing < 5e-4 and grazing < 1.2 * wide, (grazing, wide)
 
 
 def test_curves_leaving_apart_make_a_lens_with_two_faces():

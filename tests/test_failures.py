@@ -83,7 +83,7 @@ FAILURES = [
             "{path}, line 405: curve 0 between nodes 0 and 4: the spline through its samples is 72 "
             "times as long as they are"),
     Failure("ambiguous-node", lambda get: lens(0.0), NetworkError,
-            "{path}, line 2: at node 0, curves 0 and 1 leave in the same direction", ("--spacing", "0.005")),
+            "{path}, line 2: at node 0, curves 1 and 0 leave in the same direction", ("--spacing", "0.0012")),
     Failure("interior-curve-tagged-boundary", lambda get: tagged_interior(get("lilium")), NetworkError,
             "{path}, line 407: a boundary segment of curve 1 (between nodes 2 and 3) borders 2 patch(es) "
             "instead of 1"),
