@@ -99,6 +99,7 @@ def find_cycles(rs: Resampling) -> Cycles:
     halfedges = _drop_outer_boundary(rs, segs, halfedges)
     _check_usage(rs, segs, halfedges, touching)
     loops = tuple(_loop_vertices(segs, c) for c in halfedges)
+    _check_simple(rs, halfedges, loops)
     return Cycles(tuple(halfedges), loops, rs.n_nodes, len(segs))
 
 
@@ -220,6 +221,26 @@ def _drop_outer_boundary(rs, segs, cycles):
                 continue
         keep.append(c)
     return keep
+
+
+def _check_simple(rs, cycles, loops):
+    """A patch is a disc whose boundary passes through each of its vertices once. A cycle that
+    comes back to a node it has left bounds a disc pinched there: laid on its plane it cannot be
+    triangulated (the two visits coincide), and laid flat otherwise (``tessellate``'s fallbacks)
+    its mesh would be wrong without a word. A closed curve hanging from one node traces one, and
+    so do curves that cross several times within a spacing or two at grazing angles (measured on
+    a bone's plane sections, README "A patch's boundary passes through each node once")."""
+    for c, loop in zip(cycles, loops):
+        v, count = np.unique(loop, return_counts=True)
+        if (count > 1).any():
+            node = int(rs.node_points[v[count > 1][0]])
+            raise NetworkError(
+                f"{describe_cycle(rs, c)} passes through node {node} more than once, so the patch it "
+                "bounds is not a disc: its boundary touches itself there. A closed curve that meets "
+                "the others at that node alone, or curves that cross again within a spacing or two "
+                "at a grazing angle, trace such a cycle; connect the curve elsewhere too, check the "
+                "curves near that node, or try another spacing", point=node
+            )
 
 
 def _check_usage(rs, segs, cycles, touching=None):

@@ -141,6 +141,25 @@ def grazing_sphere(degrees: float, spacing: float, seed: int = 0) -> CurveNetwor
     return _sample_network(nodes, nodes, curves, spacing, seed)
 
 
+def hanging_loop() -> CurveNetwork:
+    """The unit square (a boundary curve, normals +z) and a closed curve inside it, a teardrop
+    that leaves the square's bottom edge at its midpoint (the square's first point, 0) at 45
+    degrees, turns over the top and comes back at 135: it meets the square at that node alone,
+    and the square's patch runs through the node twice."""
+    def side(a, b, k):
+        return [np.asarray(a, float) + (np.asarray(b, float) - a) * u for u in np.linspace(0, 1, k + 1)[:-1]]
+
+    square = (side((0.5, 0), (1, 0), 5) + side((1, 0), (1, 1), 10) + side((1, 1), (0, 1), 10)
+              + side((0, 1), (0, 0), 10) + side((0, 0), (0.5, 0), 5))
+    th = np.linspace(-np.pi / 4, 5 * np.pi / 4, 30)
+    tear = np.stack([0.5 + 0.15 * np.cos(th), 0.3 + 0.15 * np.sin(th)], 1)
+    P = np.concatenate([np.array(square), tear])
+    P = np.hstack([P, np.zeros((len(P), 1))])
+    k = len(square)
+    return CurveNetwork(P, np.tile([0.0, 0.0, 1.0], (len(P), 1)),
+                        [Curve(np.r_[np.arange(k), 0], boundary=True), Curve(np.r_[0, np.arange(k, len(P)), 0])])
+
+
 def wrapped_band(shear=1.5, k=200, reverse=False):
     """A boundary loop on the unit cylinder that wraps 300 degrees round it, sheared along the
     axis: ``theta = 150 + 150 cos(phi)`` degrees, ``z = 0.5 sin(phi) + shear cos(phi)``,

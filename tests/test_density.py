@@ -44,3 +44,27 @@ def test_the_bone_cut_by_four_planes_a_side_beats_poisson_by_twice():
     assert "error" not in row
     assert row["ours_rms"] < 0.5 * row["poisson_rms"]
     assert row["ours_rms"] == row["paper_rms"] < row["biharmonic_rms"]
+
+
+def test_sections_crossing_again_at_a_grazing_angle_are_refused_not_surfaced():
+    """The bone cut by eight planes a side (offset 0.013): two sections cross at four nodes
+    within 0.01 of each other, at grazing angles. At 0.5x and 0.75x its spacing the trace gives
+    a patch whose boundary passes through two of them twice (and winds three times round,
+    turning by 1081 degrees), which was laid on a circle: the rounds took that surface 4.4x
+    further from the bone than the paper's (RMS 0.0341% against 0.0077% of the diagonal at
+    spacing 0.0052, measured). It is refused, naming the node; at its own spacing the first
+    edges leave a node in the order of curves that touch, refused too, and at 1.5x it surfaces."""
+    pytest.importorskip("pymeshlab")
+    from curvejax import examples
+    from curvejax.errors import NetworkError
+    from curvejax.model import discretize
+
+    V, F = examples.sample_mesh("bone")
+    net, _ = examples.section_network(V, F, examples.even_planes(V, 8, 0.013), examples._area_normals(V, F),
+                                      every=3, name="bone")
+    h = net.median_spacing()
+    with pytest.raises(NetworkError, match="passes through node 352 more than once, so the patch it bounds is not a disc"):
+        discretize(net, 0.75 * h)
+    with pytest.raises(NetworkError, match="at node 353 curves 21 and 36 leave in the order of two curves that touch"):
+        discretize(net, h)
+    assert len(discretize(net, 1.5 * h).tessellation.patches) > 100

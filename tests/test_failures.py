@@ -15,7 +15,7 @@ from typing import Callable
 
 import numpy as np
 import pytest
-from helpers import MALFORMED, bridged_squares, circle_net, edit, lens
+from helpers import MALFORMED, bridged_squares, circle_net, edit, hanging_loop, lens
 
 import curvejax
 from curvejax import examples
@@ -84,6 +84,9 @@ FAILURES = [
             "times as long as they are"),
     Failure("ambiguous-node", lambda get: lens(0.0), NetworkError,
             "{path}, line 2: at node 0, curves 1 and 0 leave in the same direction", ("--spacing", "0.0012")),
+    Failure("loop-hanging-from-one-node", lambda get: hanging_loop(), NetworkError,
+            "{path}, line 2: the cycle through nodes 0, 0 along curves 0, 1 passes through node 0 more "
+            "than once, so the patch it bounds is not a disc", ("--spacing", "0.03")),
     Failure("interior-curve-tagged-boundary", lambda get: tagged_interior(get("lilium")), NetworkError,
             "{path}, line 407: a boundary segment of curve 1 (between nodes 2 and 3) borders 2 patch(es) "
             "instead of 1"),
