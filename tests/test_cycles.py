@@ -200,7 +200,7 @@ def test_curves_leaving_in_the_same_direction_are_ambiguous():
 def test_curves_crossing_at_a_grazing_angle_surface_as_at_a_wide_one(degrees):
     """Two great circles of the sphere crossing at 0.3 and 0.03 degrees (under the 0.5 degrees
     that were refused until this bound) surface as closely as at 5 degrees: RMS distance from
-    the sphere 3.3e-4 and 3.3e-4 against 3.1e-4 at spacing 0.05 (measured). The four slivers
+    the sphere 3.2e-4 and 3.3e-4 against 3.1e-4 at spacing 0.05 (measured). The four slivers
     between the two are patches whose loops have that angle at their corner."""
     import curvejax
 
