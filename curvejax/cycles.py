@@ -30,8 +30,9 @@ from .resample import Resampling
 #: Two segments leaving a node closer than this angle (radians) make the order ambiguous. Their
 #: order is their first edges' (:func:`find_cycles`), the same polylines that the patches' loops
 #: run along, so any angle that the input resolves will do: positions rounded to six decimals of
-#: a shape of unit size move a first edge by 1e-6 over a spacing of 1/200, about 0.01 degrees. Sections of a real surface meet at a fraction of a degree where they graze
-#: (README "Order at a node").
+#: a shape of unit size move a first edge by 1e-6 over a spacing of 1/200, about 0.01 degrees.
+#: Sections of a real surface meet at a fraction of a degree where they graze (README "Order at
+#: a node").
 MIN_NODE_ANGLE = np.deg2rad(0.01)
 
 

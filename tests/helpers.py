@@ -127,14 +127,14 @@ def grazing_sphere(degrees: float, spacing: float, seed: int = 0) -> CurveNetwor
     them slivers between the first two, ``sin(degrees)`` wide at most)."""
     from curvejax.examples import _sample_network
 
-    c, s = np.cos(np.deg2rad(degrees)), np.sin(np.deg2rad(degrees))
+    d = np.deg2rad(degrees)
+    c, s = np.cos(d), np.sin(d)
 
     def circle(a, b):  # t -> a cos t + b sin t, its normal itself
         return lambda t: (np.outer(np.cos(t), a) + np.outer(np.sin(t), b),) * 2
 
     nodes = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, c, s], [0, -c, -s]], float)
     quarters = [0, np.pi / 2, np.pi, 3 * np.pi / 2, 2 * np.pi]
-    d = np.deg2rad(degrees)
     curves = [(circle([1, 0, 0], [0, 1, 0]), 1.0, quarters, [0, 2, 1, 3, 0]),
               (circle([1, 0, 0], [0, c, s]), 1.0, quarters, [0, 4, 1, 5, 0]),
               (circle([0, 1, 0], [0, 0, 1]), 1.0, [0, d, np.pi, np.pi + d, 2 * np.pi], [2, 4, 3, 5, 2])]
