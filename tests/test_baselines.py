@@ -6,7 +6,9 @@ import igl
 import numpy as np
 import pytest
 import scipy.linalg
+import scipy.sparse
 import scipy.sparse.csgraph
+import scipy.sparse.linalg
 
 import curvejax
 from curvejax import baselines, examples
@@ -148,16 +150,42 @@ def test_method4_is_the_constrained_minimiser(cap):
     np.testing.assert_allclose((Ld @ W)[rows] / M[rows, None], b1[rows], atol=1e-7)
 
 
+def _planar_harmonic(tess, X_c, k):
+    """libigl's ``k``-harmonic interpolant of ``X_c`` on the tessellation's merged mesh, with
+    the cotangent weights and Voronoi areas of each patch's own planar triangulation (libigl's
+    ``cotmatrix`` and ``massmatrix`` on ``flat_patches``, each face summed into the merged
+    vertices it stands for)."""
+    Vf, Ff = tess.flat_patches()
+    n, c = len(tess.V0), len(X_c)
+    merged = np.zeros(len(Vf), np.int64)
+    merged[Ff.ravel()] = tess.F.ravel()  # flat face f is merged face f
+    P = scipy.sparse.csr_matrix((np.ones(len(Vf)), (merged, np.arange(len(Vf)))), shape=(n, len(Vf)))
+    L = P @ igl.cotmatrix(Vf, Ff) @ P.T
+    M = P @ igl.massmatrix(Vf, Ff, igl.MASSMATRIX_TYPE_VORONOI).diagonal()
+    Q = L
+    for _ in range(k - 1):
+        Q = Q @ scipy.sparse.diags(1.0 / M) @ L
+    Q = scipy.sparse.csr_matrix(Q)
+    X_f = scipy.sparse.linalg.spsolve(Q[c:, c:].tocsc(), -(Q[c:, :c] @ X_c))
+    return np.r_[X_c, X_f]
+
+
 def test_baselines_through_surface():
-    # Same mesh and constraints as ours; biharmonic is V*; the others differ from it.
+    # Same mesh and constraints as ours; the biharmonic and triharmonic baselines are libigl's
+    # interpolants with the planar triangulations' weights (biharmonic: V* itself); method4
+    # differs from both.
     net = examples.sphere(spacing=0.1)
     out = {m: curvejax.surface(net, method=m) for m in METHODS}
     for m, s in out.items():
         np.testing.assert_array_equal(s.faces, out["ours"].faces)
         np.testing.assert_array_equal(s.vertices[: len(s.constrained)], out["ours"].vertices[: len(s.constrained)])
     np.testing.assert_array_equal(out["biharmonic"].vertices, out["ours"].initial_vertices)
-    for m in ("triharmonic", "method4"):
-        assert np.abs(out[m].vertices - out["biharmonic"].vertices).max() > 1e-3
+    tess = curvejax.discretize(net).tessellation
+    X_c = out["ours"].vertices[: len(out["ours"].constrained)]
+    for m, k in (("biharmonic", 2), ("triharmonic", 3)):
+        assert np.abs(out[m].vertices - _planar_harmonic(tess, X_c, k)).max() < 1e-9, m
+    assert np.abs(out["triharmonic"].vertices - out["biharmonic"].vertices).max() > 1e-3
+    assert np.abs(out["method4"].vertices - out["biharmonic"].vertices).max() > 1e-3
 
 
 def test_baseline_options_are_checked():

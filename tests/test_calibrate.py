@@ -123,8 +123,8 @@ def test_loss_gradient_matches_central_differences(coarse, backend):
     g = value_and_grad(theta)[1]
     eps = 1e-5
     fd = (value_and_grad(theta + eps * d)[0] - value_and_grad(theta - eps * d)[0]) / (2 * eps)
-    # measured: relative differences of 1.0e-9 (direct) and 1.9e-8 (cg)
-    assert float(jnp.sum(g * d)) == pytest.approx(float(fd), rel=1e-4)
+    # measured: relative differences of about 1e-9 (direct) and 2.5e-6 (cg, its tolerances)
+    assert float(jnp.sum(g * d)) == pytest.approx(float(fd), rel=1e-6 if backend == "direct" else 1e-4)
 
 
 def test_normals_stay_unit_and_turn_by_theta(coarse):

@@ -8,8 +8,10 @@ from pathlib import Path
 import igl
 import numpy as np
 import pytest
+import scipy.sparse.csgraph
 
-from curvejax import metrics
+import curvejax
+from curvejax import examples, metrics
 from curvejax.cli import main
 
 
@@ -31,7 +33,14 @@ def test_tessellate_writes_flat_patches(tmp_path):
     out = tmp_path / "t.ply"
     assert main(["tessellate", "--example", "torus", "--spacing", "0.5", "-o", str(out)]) == 0
     V, F = igl.read_triangle_mesh(str(out))
-    assert len(F) > 100 and np.isfinite(V).all()
+    # the torus's 4x4 grid bounds 16 patches, written apart, each flat, with the surface's faces
+    _, patch = scipy.sparse.csgraph.connected_components(igl.adjacency_matrix(F), directed=False)
+    assert len(np.unique(patch[np.unique(F)])) == 16
+    for p in np.unique(patch[np.unique(F)]):
+        X = V[patch == p] - V[patch == p].mean(0)
+        sv = np.linalg.svd(X, compute_uv=False)
+        assert sv[2] <= 1e-12 * sv[0] and sv[1] > 0.1 * sv[0]
+    assert len(F) == len(curvejax.surface(examples.torus(), spacing=0.5).faces)
 
 
 @pytest.mark.parametrize("argv, message", [

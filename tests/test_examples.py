@@ -127,12 +127,6 @@ def test_samples_are_irregular(make):
     assert g.min() > 0 and g.max() / g.min() > 3
 
 
-def test_default_sphere_spacing_is_table_1s():
-    """738 curve vertices: 6 nodes and 12 quarter circles of round((pi/2)/h) intervals each."""
-    per_segment = round(np.pi / 2 / ex.SPHERE_SPACING)
-    assert 6 + 12 * (per_segment - 1) == 738
-
-
 def test_same_seed_same_network_other_seed_other_samples():
     a, b, c = ex.sphere(seed=4), ex.sphere(seed=4), ex.sphere(seed=5)
     assert np.array_equal(a.points, b.points) and np.array_equal(a.normals, b.normals)

@@ -25,10 +25,15 @@ def test_ellipsoid_network_lies_on_the_ellipsoid_with_exact_normals():
     assert net.median_spacing() == pytest.approx(0.05, rel=0.05)
 
 
-def test_sphere_is_the_round_ellipsoid():
-    a, b = ex.sphere(radius=2.0, spacing=0.1), ex.ellipsoid((2.0, 2.0, 2.0), spacing=0.1)
-    np.testing.assert_array_equal(a.points, b.points)
+def test_sphere_is_three_great_circles_with_radial_normals():
+    a = ex.sphere(radius=2.0, spacing=0.1)
     np.testing.assert_allclose(np.linalg.norm(a.points, axis=1), 2.0, rtol=1e-15)
+    np.testing.assert_allclose(a.normals, a.points / 2.0, atol=1e-15)
+    # each curve lies in a coordinate plane; the six nodes are the axes' ends
+    assert len(a.curves) == 3 and len(a.nodes) == 6
+    assert sorted(int(np.argmin(np.abs(a.points[c.indices]).max(0))) for c in a.curves) == [0, 1, 2]
+    assert all(np.abs(a.points[c.indices]).min(0).min() < 1e-15 for c in a.curves)
+    np.testing.assert_allclose(np.sort(np.abs(a.points[a.nodes]).max(1)), 2.0, rtol=1e-15)
 
 
 def test_ellipsoid_mean_curvature_closed_forms():

@@ -131,7 +131,8 @@ def test_cli_infers_normals_through_the_map_of_the_surface_options(tmp_path, cap
     default_line = capsys.readouterr().out.splitlines()[0]
     assert main(argv + ["--laplacian", "planar"]) == 0
     planar_line = capsys.readouterr().out.splitlines()[0]
-    assert planar_line != default_line  # another objective: another map
+    # another map, another objective's values (all but the seconds)
+    assert planar_line.rsplit(", ", 1)[0] != default_line.rsplit(", ", 1)[0]
     V, _ = igl.read_triangle_mesh(str(out))
     polylines = read_polylines(tmp_path / "curves.obj")
     r = infer_normals(polylines, spacing=0.15, laplacian="planar")

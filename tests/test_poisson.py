@@ -61,7 +61,8 @@ def test_method_poisson_surfaces_a_network_from_its_samples():
     s = curvejax.surface(net, method="poisson")
     assert len(s.constrained) == 0 and s.n_free == len(s.vertices)
     d = metrics.sphere_distance(s.vertices)
-    assert np.sqrt(np.mean(d**2)) < 0.1  # three great circles are sparse samples for Poisson
+    # three great circles are sparse samples for Poisson: measured RMS 0.039
+    assert np.sqrt(np.mean(d**2)) < 0.05
     assert volume(s.vertices, s.faces) > 0
     # it does not interpolate the curves: its distance from them is measurable
     assert metrics.point_mesh_distance(net.points, s.vertices, s.faces).max() > 1e-4

@@ -74,6 +74,24 @@ def test_python_block_runs_as_written(root, body):
     assert r.returncode == 0, f"the README block failed:\n{body}\n--- stderr:\n{r.stderr[-3000:]}"
     if 's.save("sphere.ply")' in body:
         _check_usage_block(r.stdout, root / "sphere.ply")
+    if "calibrate_sensors" in body:
+        _check_sensors_block(r.stdout)
+
+
+def _check_sensors_block(stdout: str):
+    """The sensors block's line: the lilium's sensor loops close to rounding (their positions
+    are integrated from exact tangents), the gradient has one row per sensor sample, and its own
+    surface's points are fitted from the start (loss 0)."""
+    import curvejax
+
+    rule, closure, rows, cols, loss0, loss = re.fullmatch(
+        r"(\w+) \[(.*)\] \((\d+), (\d+)\) (\S+) (\S+)", stdout.strip().splitlines()[-1]).groups()
+    closure = [float(x.strip("' ")) for x in closure.split(",")]
+    assert rule == "forward"
+    assert len(closure) == 4 and max(closure) < 1e-6
+    sensors = curvejax.read_sensors(SHARED / "data" / "lilium" / "lilium.rawnet")
+    assert (int(rows), int(cols)) == (len(sensors.s), 3)
+    assert float(loss0) == 0.0 and float(loss) == 0.0
 
 
 def _check_usage_block(stdout: str, ply: Path):

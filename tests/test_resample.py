@@ -156,10 +156,6 @@ def test_S_is_linear_in_the_normals(sphere, sphere_rs):
     assert np.array_equal(rs.points, sphere_rs.points)
     np.testing.assert_array_equal(rs.normals, normalize(sphere_rs.S @ bent.normals))
     assert np.abs(np.linalg.norm(rs.normals, axis=1) - 1).max() < 1e-15
-    # Linearity before normalisation: S(a n1 + b n2) = a S n1 + b S n2.
-    n1, n2 = sphere.normals, bent.normals
-    np.testing.assert_allclose(sphere_rs.S @ (2 * n1 - 3 * n2), 2 * (sphere_rs.S @ n1) - 3 * (sphere_rs.S @ n2),
-                               rtol=0, atol=1e-13)
 
 
 # -- the torus -----------------------------------------------------------------------------

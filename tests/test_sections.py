@@ -158,19 +158,24 @@ def test_open_mesh_boundary_is_a_tagged_curve_with_nodes_where_sections_end(open
     B = net.points[boundary[0].indices]
     assert np.all(np.isclose(np.abs(B[:, :2]), 1.0, atol=1e-12).any(1))  # on the square's sides
     # Each section ends on the boundary at nodes shared with it, on the plane and on the side:
-    # x = c meets y = +-1 at z interpolated linearly along the boundary edge.
+    # x = c meets y = +-1 (y = c meets x = +-1) at z interpolated linearly along the boundary edge.
     h = 0.1
+    found = []
     for c in sections:
         ends = net.points[[c.indices[0], c.indices[-1]]]
         for e in (c.indices[0], c.indices[-1]):
             assert e in boundary[0].indices
-        if np.allclose(ends[:, 0], ends[0, 0], atol=1e-12):  # an x = const section
-            x = ends[0, 0]
-            xa = np.floor(x / h + 10) * h - 1
-            xb = xa + h
-            z = 0.2 * (xa**2 + 1) + (x - xa) / h * 0.2 * (xb**2 - xa**2)
-            np.testing.assert_allclose(np.sort(ends[:, 1]), [-1, 1], atol=1e-12)
-            np.testing.assert_allclose(ends[:, 2], z, atol=1e-12)
+        const = [a for a in (0, 1) if np.allclose(ends[:, a], ends[0, a], atol=1e-12)]
+        assert len(const) == 1
+        a = const[0]
+        found.append((a, round(float(ends[0, a]), 12)))
+        x = ends[0, a]
+        xa = np.floor(x / h + 10) * h - 1
+        xb = xa + h
+        z = 0.2 * (xa**2 + 1) + (x - xa) / h * 0.2 * (xb**2 - xa**2)
+        np.testing.assert_allclose(np.sort(ends[:, 1 - a]), [-1, 1], atol=1e-12)
+        np.testing.assert_allclose(ends[:, 2], z, atol=1e-12)
+    assert sorted(found) == sorted([(0, x) for x in OPEN_X] + [(1, y) for y in OPEN_Y])
     # nodes: 5 sections x 2 ends on the boundary, and 3 x 2 crossings inside
     assert len(net.nodes) == 10 + 6
     assert truth.left_out == ()

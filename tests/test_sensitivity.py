@@ -54,8 +54,8 @@ def test_sensitivity_matches_central_differences(coarse, backend):
     for Jk, k in zip(J, ks):
         turned = lambda w: fn(n0.at[k].set(rotate(n0[k], w)))  # noqa: E731
         fd = np.stack([(turned(eps * e) - turned(-eps * e)) / (2 * eps) for e in np.eye(3)], -1)
-        # measured: ~1e-8 (direct), ~1e-6 (cg, whose tolerance is 1e-13)
-        assert np.linalg.norm(Jk - fd) <= 1e-4 * np.linalg.norm(Jk)
+        # measured: 1.3e-8 and 2.6e-8 (direct), 2.2e-7 (cg, whose tolerance is 1e-13)
+        assert np.linalg.norm(Jk - fd) <= (1e-6 if backend == "direct" else 1e-5) * np.linalg.norm(Jk)
 
 
 def test_a_gradient_transposes_each_solve_once(coarse):

@@ -124,7 +124,8 @@ def test_lilium_rawnet_matches_lilium_net(lilium_sensors):
                for a, b in zip(raw.curves, net.curves))
     R, t = align.kabsch(raw.points, net.points)
     err = np.linalg.norm(align.apply(R, t, raw.points) - net.points, axis=1)
-    # the chords of lilium.net agree with the rawnet's arc lengths and tangents to ~1e-4 of a step
+    # the chords of lilium.net agree with the rawnet's arc lengths and tangents to within
+    # 1e-2 of a step (measured 2.7e-3)
     assert err.max() < 1e-3 * net.median_spacing() * 10
     r = integrate(lilium_sensors)
     assert r.rule == "forward" and len(r.closure) == 4  # 8 segments, 5 nodes

@@ -27,8 +27,12 @@ def _free_summary(s, dist, V=None):
 def test_sphere_default_beats_the_paper(table1_sphere):
     s = table1_sphere
     err = _free_summary(s, metrics.sphere_distance)
-    # measured: rms 0.00043, max 0.0011 (paper: rms 0.0343, max 0.0502)
-    assert err["rms"] <= 0.003 and err["max"] <= 0.008
+    paper = _free_summary(curvejax.surface(examples.sphere(spacing=0.0255), refine=0), metrics.sphere_distance)
+    # Table 1 (the paper's method: rms 0.0343, max 0.0502). Measured: the paper's one-shot
+    # surface rms 0.000435, max 0.00113; the default (its fitted round) rms 3.4e-5, max 1.5e-4
+    assert paper["rms"] <= 0.00045 and paper["max"] <= 0.0012
+    assert err["rms"] <= 1e-4 and err["max"] <= 5e-4
+    assert err["rms"] <= paper["rms"] / 8
     assert abs(len(s.constrained) - 738) <= 74 and abs(s.n_free - 19545) <= 0.2 * 19545
     # the result interpolates the resampled curves exactly (hard constraints)
     net = examples.sphere(spacing=0.0255)
@@ -49,9 +53,10 @@ def test_torus_default_beats_biharmonic():
     s = curvejax.surface(examples.torus())
     err = _free_summary(s, metrics.torus_distance)
     biharmonic = _free_summary(s, metrics.torus_distance, s.initial_vertices)
-    # measured: rms 0.0045 against the biharmonic 0.0751 on the same mesh
-    assert err["rms"] <= 0.03
-    assert err["rms"] <= biharmonic["rms"] / 3
+    # Table 1, no worse than 0.0045 (measured 0.00449, no round taken), against the
+    # biharmonic 0.0748 on the same mesh
+    assert err["rms"] <= 0.0045
+    assert err["rms"] <= biharmonic["rms"] / 15
 
 
 def test_method_biharmonic_returns_v_star():
@@ -135,7 +140,8 @@ def test_gradient_matches_central_differences(coarse_fn, backend):
     g = jax.jit(jax.grad(loss))(n0)
     eps = 1e-5
     fd = (loss(n0 + eps * d) - loss(n0 - eps * d)) / (2 * eps)
-    assert float(jnp.sum(g * d)) == pytest.approx(float(fd), rel=1e-4)
+    # measured: relative differences of 2.1e-8 (direct) and 9.1e-6 (cg, its tolerances)
+    assert float(jnp.sum(g * d)) == pytest.approx(float(fd), rel=1e-6 if backend == "direct" else 1e-4)
 
 
 @pytest.mark.skipif(not (SHARED / "data/lilium/lilium.net").exists(), reason="needs ../shared")

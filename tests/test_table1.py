@@ -20,11 +20,17 @@ def _check(rows, out):
     for r in read:
         assert int(r["n_free"]) > 0 and int(r["n_constrained"]) > 0
         assert 0 <= float(r["min"]) <= float(r["mean"]) <= float(r["rms"]) <= float(r["max"])
+    md = (out / "table1.md").read_text()
     for shape in ("sphere", "torus"):
         mine = {r["method"]: float(r["rms"]) for r in read if r["shape"] == shape}
-        assert min(mine, key=mine.get) == "ours", (shape, mine)
-    md = (out / "table1.md").read_text()
-    assert "paper: RMS / ours" in md and "4.9x" in md and "3.2x" in md  # the paper's ratios
+        # the baselines at least 8x further off; the sphere's fitted round gains on the
+        # paper's surface, the torus takes none (measured at the coarse spacings: 1.16x, 1.0x)
+        assert all(mine[m] >= 8 * mine["ours"] for m in ("method4", "biharmonic", "triharmonic")), (shape, mine)
+        assert mine["ours"] <= (0.9 if shape == "sphere" else 1.0) * mine["paper"], (shape, mine)
+        # the markdown's ratios are the CSV's
+        ratio = mine["biharmonic"] / mine["ours"]
+        assert f"| {shape} | biharmonic |" in md and f"| {ratio:.1f}x |" in md, (shape, ratio)
+    assert "paper: RMS / ours" in md
     return {(r["shape"], r["method"]): float(r["rms"]) for r in read}
 
 
