@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import warnings
 from pathlib import Path
@@ -152,6 +153,21 @@ def _check_outputs(*paths):
         folder = Path(path).resolve().parent
         if not folder.is_dir():
             raise OptionError(f"{path}: the folder {folder} does not exist; create it first")
+        limit = _name_max(folder)
+        if len(os.fsencode(Path(path).name)) > limit:
+            raise OptionError(f"{path}: the file name is {len(os.fsencode(Path(path).name))} bytes long, "
+                              f"longer than the {limit} that its folder allows; give a shorter name")
+        if os.path.isdir(path):
+            raise OptionError(f"{path}: this is a folder; give the path of the file to write")
+
+
+def _name_max(folder: Path) -> int:
+    """The longest file name, in bytes, that ``folder``'s file system allows (255 where it does
+    not say)."""
+    try:
+        return os.pathconf(folder, "PC_NAME_MAX")
+    except (OSError, ValueError, AttributeError):  # not POSIX, or no such limit
+        return 255
 
 
 def _input_name(args) -> str:
@@ -238,7 +254,10 @@ def _write_all(outputs):
                 raise FormatError(f"cannot write the file ({e.strerror})", str(target)) from e
     finally:
         for tmp, _ in done:
-            tmp.unlink(missing_ok=True)
+            try:
+                tmp.unlink(missing_ok=True)
+            except OSError:  # it was never made (its name was refused): nothing to remove
+                pass
 
 
 #: The source checkout's folders of scripts behind ``reproduce`` and ``bench``.

@@ -247,6 +247,18 @@ def _read_ply(rows, name):
 _MESH_READERS = {".obj": _read_obj, ".off": _read_off, ".ply": _read_ply}
 
 
+def _read_text_bytes(p: Path, chunk: int = 1 << 20) -> bytes:
+    """The bytes of ``p``, read in chunks up to the first that holds a NUL byte: a device or
+    pipe that never ends (``/dev/zero``) is then refused as binary, not read forever."""
+    parts = []
+    with open(p, "rb") as f:
+        while block := f.read(chunk):
+            parts.append(block)
+            if b"\0" in block:
+                break
+    return b"".join(parts)
+
+
 def _read_rows(path, what: str) -> list[tuple[int, list[str]]]:
     """The non-blank lines of the text file ``path`` as ``(1-based line number, tokens)``."""
     name = str(path)
@@ -254,7 +266,7 @@ def _read_rows(path, what: str) -> list[tuple[int, list[str]]]:
     if p.is_dir():
         raise FormatError(f"this is a folder, not a file; give the path of {what}", name)
     try:
-        data = p.read_bytes()
+        data = _read_text_bytes(p)
     except FileNotFoundError:
         raise FormatError("no such file; check the path", name) from None
     except OSError as e:
@@ -479,7 +491,8 @@ def _atomic(path, write, text: bool) -> None:
 def _beside(target: Path, suffix: str = "") -> Path:
     """A fresh hidden name for a temporary file in the folder of ``target`` (so that the rename
     onto it stays on one file system), ending in ``suffix``."""
-    return target.with_name(f".{target.name}.{secrets.token_hex(6)}.tmp{suffix}")
+    # the name's first 200 characters: with the token, within the file systems' 255 bytes
+    return target.with_name(f".{target.name[:200]}.{secrets.token_hex(6)}.tmp{suffix}")
 
 
 def write_text(path, text: str) -> None:

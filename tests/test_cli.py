@@ -51,12 +51,30 @@ def test_tessellate_writes_flat_patches(tmp_path):
     (["surface", "--example", "sphere", "--soft-weight", "0", "-o", "{tmp}/x.obj"], "soft_weight"),
     (["surface", "-o", "{tmp}/x.obj"], "either an input"),
     (["surface", "--example", "cube", "-o", "{tmp}/x.obj"], "invalid choice"),
+    (["surface", "--example", "sphere", "-o", "{tmp}/" + "a" * 300 + ".obj"], "longer than the 255"),
+    (["surface", "/dev/zero", "-o", "{tmp}/x.obj"], "not a text file"),  # refused, not read forever
 ])
 def test_bad_input_is_one_error_line_and_status_2(tmp_path, capsys, argv, message):
     assert _status([a.format(tmp=tmp_path) for a in argv]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error: ") and message in err[0]
     assert list(tmp_path.rglob("*")) == []
+
+
+def test_output_that_is_a_folder_is_refused_before_any_work(tmp_path, capsys):
+    (tmp_path / "s.json").mkdir()
+    argv = ["surface", "--example", "sphere", "-o", str(tmp_path / "x.obj"), "--stats", str(tmp_path / "s.json")]
+    assert _status(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "s.json: this is a folder" in err[0]
+    assert [p.name for p in tmp_path.rglob("*")] == ["s.json"]  # the mesh was not written either
+
+
+def test_output_name_at_the_limit_is_written(tmp_path):
+    # the temporary file beside it has a longer name, which must still fit
+    out = tmp_path / ("a" * 251 + ".obj")
+    assert _status(["surface", "--example", "sphere", "--spacing", "0.3", "-o", str(out)]) == 0
+    assert [p.name for p in tmp_path.iterdir()] == [out.name] and len(igl.read_triangle_mesh(str(out))[1]) > 0
 
 
 def _status(argv) -> int:
