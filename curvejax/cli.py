@@ -21,7 +21,7 @@ import sys
 import warnings
 from pathlib import Path
 
-from .errors import CurvejaxError, FormatError, OptionError
+from .errors import CurvejaxError, FormatError, NetworkError, OptionError
 from .options import ROUNDS, Options
 
 EXAMPLES = ("sphere", "torus")
@@ -116,6 +116,8 @@ def _load(args, options: dict | None = None):
         raise OptionError(f"--normals infer optimises the normals through the surface's "
                           f"differentiable map, but {reason}; use --normals initial (the curves' "
                           "own frames), or options that have the map")
+    # an error about the normals from here on is about normals the input did not give: say so
+    args.inferred = True
     result = infer_normals(net, steps=0 if normals == "initial" else INFER_STEPS, spacing=args.spacing,
                            **(options or {}))
     print(result.describe())
@@ -387,7 +389,11 @@ def main(argv=None) -> int:
     try:
         args.run(args)
     except CurvejaxError as e:
-        print(f"error: {e}", file=sys.stderr)
+        note = ""
+        if getattr(args, "inferred", False) and isinstance(e, NetworkError) and "normal" in e.message:
+            note = (" (the normals were inferred from the curves, which the input gave without "
+                    "them: give them, one vn line per v, or tag the boundary curves with g boundary)")
+        print(f"error: {e}{note}", file=sys.stderr)
         return 2
     return 0
 

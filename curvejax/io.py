@@ -313,15 +313,23 @@ def _block(rows, start, n, what, count_line, name, check=None):
 
 
 def _numbers(rows, dtype, what, name) -> np.ndarray:
-    """Rows ``[(line, tokens)]``, each of ``k`` tokens, as an array ``(n,k)`` of ``dtype``."""
-    try:
-        return np.array([t for _, t in rows], dtype=dtype)
-    except (ValueError, OverflowError):
-        pass
+    """Rows ``[(line, tokens)]``, each of ``k`` tokens, as an array ``(n,k)`` of ``dtype``.
+
+    A number is written in ASCII without ``_``: Python's own conversion also reads ``1_0`` as 10
+    and other scripts' digits (``６``), which no other reader of these files would."""
+    tokens = [t for _, t in rows]
+    text = " ".join(" ".join(t) for t in tokens)
+    if text.isascii() and "_" not in text:
+        try:
+            return np.array(tokens, dtype=dtype)
+        except (ValueError, OverflowError):
+            pass
     # slow path, only to find which token of which line is wrong
     for ln, t in rows:
         for j, s in enumerate(t, 1):
             try:
+                if not s.isascii() or "_" in s:
+                    raise ValueError(s)
                 np.array(s, dtype=dtype)
             except (ValueError, OverflowError):
                 raise FormatError(f"{s!r} (field {j}) is not {what}; fix it", name, ln) from None

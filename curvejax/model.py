@@ -91,7 +91,10 @@ def discretize(net: CurveNetwork, spacing: float | None = None, layout=None) -> 
         raise net.locate(e) from None
     except SpacingError as e:
         # each size guard knows its own bound only: suggest a spacing that passes them all
-        ok = max(e.least, least_spacing(patches_area(*_coarse_cycles(net, e.least))))
+        try:
+            ok = max(e.least, least_spacing(patches_area(*_coarse_cycles(net, e.least))))
+        except NetworkError as coarse:  # the network does not trace at the spacing it would need
+            raise net.locate(coarse) from None
         raise SpacingError(_SUGGESTED.sub(f"use a spacing of {round_up(ok)} or more", e.message),
                            ok) from None
     # a patch whose projection folds is often a symptom of bad input (a file cut short, a curve

@@ -16,6 +16,12 @@ from .errors import NetworkError
 
 #: relative deviation of a normal's length from 1 above which normalising it warns.
 NORMAL_LENGTH_WARN = 1e-3
+#: the largest coordinate magnitude, and the least extent, of a network: beyond them the sums of
+#: squares that distances are taken from overflow or underflow in float64.
+MAX_COORDINATE, MIN_EXTENT = 1e100, 1e-100
+#: a sample further than this many times the distance between its two neighbours (and the
+#: median sample spacing) from each of them is a spike out and back, refused.
+SPIKE = 50.0
 
 
 @dataclass(frozen=True)
@@ -105,12 +111,14 @@ class CurveNetwork:
         object.__setattr__(self, "curves", curves)
         self._check_finite(P, "position")
         self._check_finite(N, "normal")
+        self._check_range(P)
         N = self._normalised(N)
         P.setflags(write=False)
         N.setflags(write=False)
         object.__setattr__(self, "points", P)
         object.__setattr__(self, "normals", N)
         self._check_curves()
+        self._check_spikes()
         self._check_nodes()
         self._check_normal_flips()
 
@@ -183,8 +191,29 @@ class CurveNetwork:
                 f"{bad.size} point(s) in all. Remove or repair them.", point=bad[0]
             )
 
+    def _check_range(self, P):
+        # distances are taken as square roots of sums of squares, which overflow or underflow
+        # far inside float64's range: refuse coordinates there rather than trace garbage
+        big = np.abs(P).max(axis=1)
+        k = int(big.argmax())
+        if big[k] > MAX_COORDINATE:
+            raise NetworkError(
+                f"point {k} has a coordinate of magnitude {big[k]:.3g}, beyond the {MAX_COORDINATE:.0e} "
+                "that distances here can be taken at; rescale the network (to about unit size)",
+                point=k)
+        extent = float((P.max(0) - P.min(0)).max())
+        if 0 < extent < MIN_EXTENT:
+            raise NetworkError(
+                f"the network spans only {extent:.3g}, below the {MIN_EXTENT:.0e} that distances "
+                "here can be taken at; rescale it (to about unit size)")
+
     def _normalised(self, N):
-        length = np.linalg.norm(N, axis=1)
+        # scaled by the largest component first: the squares of a normal like (1e200, 1e200, 0)
+        # overflow, and its length would read as inf (and the normal as 0)
+        big = np.abs(N).max(axis=1)
+        direction = N / np.where(big > 0, big, 1.0)[:, None]
+        with np.errstate(over="ignore"):
+            length = big * np.linalg.norm(direction, axis=1)
         zero = np.flatnonzero(length < 1e-12)
         if zero.size:
             raise NetworkError(
@@ -202,7 +231,10 @@ class CurveNetwork:
             )
         # Rows already unit to rounding stay bit-identical, so that files round-trip exactly.
         scale = np.where(off > 4 * np.finfo(float).eps, length, 1.0)
-        return N / scale[:, None]
+        huge = ~np.isfinite(scale)
+        scale[huge] = 1.0
+        return np.where(huge[:, None], direction / np.linalg.norm(direction, axis=1, keepdims=True),
+                        N / scale[:, None])
 
     def _check_curves(self):
         n = len(self.points)
@@ -235,6 +267,25 @@ class CurveNetwork:
                     f"curve {ci}, positions {k} and {k + 1} (points {idx[k]} and {idx[k + 1]}) are "
                     "the same point twice in a row; remove the duplicate", curve=ci
                 )
+
+    def _check_spikes(self):
+        # a sample far from both its neighbours, which lie close together: a spike out and back,
+        # as a mistyped coordinate makes
+        median = self.median_spacing()
+        for ci, c in enumerate(self.curves):
+            P = self.points[c.indices]
+            if len(P) < 3:
+                continue
+            step = np.linalg.norm(np.diff(P, axis=0), axis=1)
+            skip = np.linalg.norm(P[2:] - P[:-2], axis=1)
+            spike = np.flatnonzero(np.minimum(step[:-1], step[1:]) > SPIKE * np.maximum(skip, median))
+            if spike.size:
+                k = int(spike[0]) + 1
+                raise NetworkError(
+                    f"curve {ci}, position {k}: point {c.indices[k]} lies {min(step[k - 1], step[k]):.3g} "
+                    f"from its neighbours on the curve, which lie {skip[k - 1]:.3g} apart (the median "
+                    f"sample spacing is {median:.3g}): a spike out and back. Check its coordinates",
+                    curve=ci, point=c.indices[k])
 
     def _check_nodes(self):
         is_node = np.zeros(len(self.points), dtype=bool)

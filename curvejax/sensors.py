@@ -60,6 +60,12 @@ from .network import NORMAL_LENGTH_WARN, Curve, CurveNetwork, SourceLines
 from .solvers import CG, Direct, solver_of
 
 RULES = ("auto", "arc", "forward")
+#: degrees between the normals that two samples measure at one node above which a warning says
+#: so (their mean is the node's normal; beyond 90 degrees they are refused).
+NODE_NORMALS_WARN = 30.0
+#: the least angle, in degrees, between a sample's normal and its tangent: a surface normal is
+#: perpendicular to the curve, and one closer to the tangent than this is refused.
+MIN_NORMAL_TANGENT_ANGLE = 45.0
 #: below this squared tangent of the half angle, ``tan(a)/a`` takes its Taylor series.
 _SMALL_SQ = 1e-8
 
@@ -133,6 +139,43 @@ class Sensors:
         for name in ("s", "tangents", "normals"):
             put(self, name, np.concatenate([getattr(c, name) for c in self.curves]))
         put(self, "ds", self.s[self.edges[:, 1]] - self.s[self.edges[:, 0]])
+        self._check_node_normals()
+
+    def _check_node_normals(self):
+        """The samples that measure one node agree on its side of the surface: readings more
+        than 90 degrees apart are refused (their mean would not be a normal), more than
+        :data:`NODE_NORMALS_WARN` degrees apart warned of (their mean is taken)."""
+        N = self.normals / np.linalg.norm(self.normals, axis=1, keepdims=True)
+        order = np.argsort(self.point, kind="stable")
+        starts = np.flatnonzero(np.diff(self.point[order], prepend=-1))
+        first = np.cumsum([0] + [len(c.s) for c in self.curves])
+
+        def sample(j):
+            ci = int(self.curve[j])
+            c = self.curves[ci]
+            return f"curve {ci}, sample {j - first[ci] + 1}", (None if c.lines is None else int(c.lines[j - first[ci]]))
+
+        worst = (0.0, None)
+        for a, b in zip(starts, np.r_[starts[1:], len(order)]):
+            if b - a < 2:
+                continue
+            k = order[a:b]
+            cos = N[k] @ N[k].T
+            i, j = np.unravel_index(np.argmin(cos), cos.shape)
+            angle = float(np.degrees(np.arccos(np.clip(cos[i, j], -1.0, 1.0))))
+            if cos[i, j] < 0:
+                (wi, li), (wj, lj) = sample(k[i]), sample(k[j])
+                raise self._error(
+                    f"{wi} and {wj} measure one node with normals {angle:.0f} degrees apart, on "
+                    f"opposite sides of the surface{f' (line {lj})' if lj else ''}; flip the wrong one",
+                    li)
+            if angle > worst[0]:
+                worst = (angle, k[[i, j]])
+        if worst[0] > NODE_NORMALS_WARN:
+            (wi, li), (wj, _) = sample(worst[1][0]), sample(worst[1][1])
+            warnings.warn(f"{self.source + ': ' if self.source else ''}{wi}"
+                          f"{f' (line {li})' if li else ''} and {wj} measure one node with normals "
+                          f"{worst[0]:.0f} degrees apart; their mean is taken", stacklevel=3)
 
     def _error(self, message, line=None):
         return NetworkError(message, self.source, line if self.source else None)
@@ -165,6 +208,15 @@ class Sensors:
                 warnings.warn(f"{self.source + ': ' if self.source else ''}curve {ci}: {what}s are "
                               f"not unit (sample {k + 1} has length {length[k]:.6g}); "
                               "normalising them", stacklevel=4)
+        cos = np.abs(np.einsum("ij,ij->i", c.tangents, c.normals)) / (lengths["tangent"] * lengths["normal"])
+        bad = np.flatnonzero(cos > np.cos(np.radians(MIN_NORMAL_TANGENT_ANGLE)))
+        if bad.size:
+            k = int(bad[0])
+            raise self._error(
+                f"curve {ci}, sample {k + 1}: the normal is {np.degrees(np.arccos(min(cos[k], 1.0))):.0f} "
+                f"degrees from the tangent; a surface normal is perpendicular to the curve "
+                f"(within {90 - MIN_NORMAL_TANGENT_ANGLE:.0f} degrees here). Fix the normal or the tangent",
+                where(k))
         step = np.diff(c.s)
         bad = np.flatnonzero(step <= 0)
         if bad.size:
@@ -198,6 +250,9 @@ class Sensors:
                 f"curve {ci} is closed: its first and last samples must both be the same node "
                 "(node positions starting at 1 and ending at the sample count, with equal ids "
                 "first and last); add the closing sample or set the closed flag to 0", c.line)
+        if c.closed and m < 4:
+            raise self._error(f"curve {ci} is closed but has {m - 1} distinct sample(s); a closed "
+                              "curve needs at least three. Add samples or remove it", c.line)
         ids = c.node_ids[:-1] if c.closed else c.node_ids
         if len(np.unique(ids)) != len(ids):
             raise self._error(f"curve {ci} passes twice through one node; split it into two "

@@ -42,6 +42,9 @@ MIN_ANGLE = 30
 _SNAP = 2.0**20
 #: Mean area per free vertex in units of h^2 under the bounds above (measured on the sphere).
 _AREA_PER_VERTEX = 0.85
+#: Peak memory of ``surface()`` per vertex, with a margin (README, "Footprint"): a mesh whose
+#: estimate exceeds the machine's memory is refused before it is built (:func:`_check_size`).
+BYTES_PER_VERTEX = 8192
 #: A face of three curve vertices with an angle under this (radians) is flat, to rounding: its
 #: cotangent, 1e6 or more, would swamp the Laplacian (:func:`_check_flat`).
 FLAT_ANGLE = 1e-6
@@ -171,6 +174,34 @@ def _check_size(area: float, h: float):
         raise SpacingError(
             f"spacing {h:.4g} would make about {n:.3g} vertices, more than the {MAX_VERTICES:.0e} "
             f"curvejax builds; use a spacing of {round_up(h_ok)} or more (about 1e6 vertices)", h_ok)
+    memory = machine_memory()
+    if memory and n * BYTES_PER_VERTEX > memory:
+        # the spacing for half the memory, if a million vertices would not fit either
+        h_ok = max(least_spacing(area), float(np.sqrt(area * 2 * BYTES_PER_VERTEX / (_AREA_PER_VERTEX * memory))))
+        raise SpacingError(
+            f"spacing {h:.4g} would make about {n:.3g} vertices, which would take about "
+            f"{n * BYTES_PER_VERTEX / 2**30:.3g} GiB, more than this machine's {memory / 2**30:.3g} GiB; "
+            f"use a spacing of {round_up(h_ok)} or more", h_ok)
+
+
+def machine_memory() -> int | None:
+    """The bytes of memory this process may use: the machine's, or its control group's limit
+    where that is lower (a container); None where neither can be read."""
+    import os
+
+    sizes = []
+    try:
+        sizes.append(os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):
+        pass
+    for limit in ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory/memory.limit_in_bytes"):
+        try:
+            with open(limit) as f:
+                sizes.append(int(f.read().strip()))
+        except (OSError, ValueError):  # absent, or "max"
+            pass
+    sizes = [b for b in sizes if b > 0]
+    return min(sizes) if sizes else None
 
 
 def least_spacing(area: float) -> float:

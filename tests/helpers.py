@@ -64,6 +64,10 @@ MALFORMED = [
     ("curve-count-word", edit(7, "two"), 7, "number of curves must be one non-negative integer"),
     ("flag-2", edit(8, "2"), 8, "boundary flag of curve 0 must be 0 or 1, found '2'"),
     ("flag-word", edit(10, "yes"), 10, "boundary flag of curve 1 must be 0 or 1"),
+    # Python's own conversion reads 0_25 as 25 and other scripts' digits as digits
+    ("underscore-in-number", edit(6, " 0.5 0.5 0_25  0 0 1"), 6, "'0_25' (field 3) is not a number"),
+    ("other-script-digit", edit(4, " 1 \uff11 0  0 0 1"), 4, "'\uff11' (field 2) is not a number"),
+    ("underscore-in-index", edit(11, " 0 4 2_0"), 11, "'2_0' (field 3) is not a point index"),
     ("index-float", edit(11, " 0 4.5 2"), 11, "'4.5' (field 2) is not a point index"),
     ("index-word", edit(9, " 0 1 x 3 0"), 9, "'x' (field 3) is not a point index"),
     ("index-overflow", edit(11, " 0 99999999999999999999 2"), 11, "is not a point index"),

@@ -70,6 +70,17 @@ def test_output_that_is_a_folder_is_refused_before_any_work(tmp_path, capsys):
     assert [p.name for p in tmp_path.rglob("*")] == ["s.json"]  # the mesh was not written either
 
 
+def test_an_error_about_inferred_normals_says_they_were_inferred(tmp_path, capsys):
+    # four corners of a square, no normals: its inferred normals flip at the first corner
+    (tmp_path / "sq.obj").write_text("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nl 1 2 3 4 1\n")
+    assert _status(["surface", str(tmp_path / "sq.obj"), "-o", str(tmp_path / "x.obj")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "the normals flip" in err[0]
+    assert err[0].endswith("(the normals were inferred from the curves, which the input gave without "
+                           "them: give them, one vn line per v, or tag the boundary curves with g boundary)")
+    assert not (tmp_path / "x.obj").exists()
+
+
 def test_output_name_at_the_limit_is_written(tmp_path):
     # the temporary file beside it has a longer name, which must still fit
     out = tmp_path / ("a" * 251 + ".obj")

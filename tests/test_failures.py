@@ -15,7 +15,7 @@ from typing import Callable
 
 import numpy as np
 import pytest
-from helpers import MALFORMED, bridged_squares, circle_net, edit, hanging_loop, lens
+from helpers import LINES, MALFORMED, bridged_squares, circle_net, edit, hanging_loop, lens
 
 import curvejax
 from curvejax import examples
@@ -72,6 +72,16 @@ FAILURES = [
             "{path}, line 11: curve 1, position 2: point index 5 is out of range"),
     Failure("negative-index", lambda get: edit(11, " 0 -4 2"), NetworkError,
             "{path}, line 11: curve 1, position 1: point index -4 is out of range"),
+    Failure("mistyped-coordinate", lambda get: edit(6, " 0.5 0.5 250000  0 0 1"), NetworkError,
+            "{path}, line 6: curve 1, position 1: point 4 lies 2.5e+05 from its neighbours on the "
+            "curve, which lie 1.41 apart (the median sample spacing is 1): a spike out and back"),
+    Failure("coordinate-out-of-range", lambda get: edit(3, " 1e200 0 0  0 0 1"), NetworkError,
+            "{path}, line 3: point 1 has a coordinate of magnitude 1e+200, beyond the 1e+100",
+            contains="rescale the network"),
+    Failure("network-too-small", lambda get: "".join(
+        " ".join(f"{float(x) * 1e-150:.17g}" for x in ln.split()[:3]) + " " + " ".join(ln.split()[3:]) + "\n"
+        if 2 <= i <= 6 else ln + "\n" for i, ln in enumerate(LINES, 1)), NetworkError,
+            "{path}: the network spans only 1e-150, below the 1e-100", contains="rescale it"),
     Failure("one-point-curve", lambda get: edit(7, "3") + "0\n 2\n", NetworkError,
             "{path}, line 13: curve 2 has 1 point(s); a curve needs at least two"),
     # -- structure
@@ -315,6 +325,20 @@ def test_too_fine_spacing_suggests_one_that_passes_every_size_guard():
     area = patches_area(rs, find_cycles(rs))
     assert area / (_AREA_PER_VERTEX * h**2) <= MAX_VERTICES  # and so does the patches'
     assert area / (_AREA_PER_VERTEX * (0.99 * h) ** 2) > MAX_VERTICES / 4.2  # not far too coarse
+
+
+def test_a_mesh_beyond_the_machines_memory_is_refused_before_it_is_built(monkeypatch):
+    """Under the vertex bound, a spacing whose mesh would not fit in memory (here a machine of
+    1 GiB; about 9e5 vertices at 8 KiB each) is refused with a spacing that fits in about half."""
+    from curvejax import tessellate
+    from curvejax.errors import SpacingError
+
+    monkeypatch.setattr(tessellate, "machine_memory", lambda: 2**30)
+    with pytest.raises(SpacingError, match=r"more than this machine's 1 GiB; use a spacing of (\S+) or more") as e:
+        discretize(examples.sphere(), 0.004)
+    h = float(re.search(r"use a spacing of (\S+) or more", str(e.value)).group(1))
+    n = len(discretize(examples.sphere(), h).tessellation.V0)
+    assert 0.25 * 2**30 < n * tessellate.BYTES_PER_VERTEX <= 0.6 * 2**30  # about half, curve vertices too
 
 
 def test_surface_takes_a_path(lilium, tmp_path):

@@ -207,6 +207,18 @@ def test_non_unit_normals_warn_and_are_normalised(scale):
     np.testing.assert_allclose(net.normals[7], N[7], rtol=0, atol=4 * np.finfo(float).eps)
 
 
+@pytest.mark.parametrize("scale", [1e200, 1e300, 1.7e308])
+def test_normals_whose_squares_overflow_are_normalised_too(scale):
+    # their length, taken naively, is inf, and the normal read as zero
+    P, _, curves = square()
+    N = unit_rows(len(P))
+    M = N.copy()
+    M[7] *= scale
+    with pytest.warns(UserWarning, match=r"point 7 has length"):
+        net = CurveNetwork(P, M, curves)
+    np.testing.assert_allclose(net.normals[7], N[7], rtol=0, atol=4 * np.finfo(float).eps)
+
+
 def test_warning_threshold_is_relative_1e_3():
     assert NORMAL_LENGTH_WARN == 1e-3
 

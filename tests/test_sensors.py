@@ -1,6 +1,8 @@
 """Sensor input (``sensors.py``): the ``.rawnet`` reader and its errors, positions from tangents
 against closed-form truth, the loop closure, and derivatives of the surface in the tangents."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -180,6 +182,12 @@ BAD = [
                                                   " -0.93263775 -0.22777608 +0.27982995"),
      NetworkError, 10, "turns by 90 degrees or more"),
     ("not closed", lambda L: L.__setitem__(5, "0 4 1 2 3"), NetworkError, 2, "closed"),
+    ("normal along the tangent", lambda L: L.__setitem__(9, " +0.07988699 -0.25904487 +0.96586528 -0.00016231"
+                                                          " -0.25904487 +0.96586528 -0.00016231"),
+     NetworkError, 10, "the normal is 0 degrees from the tangent"),
+    ("node normals opposite", lambda L: L.__setitem__(7, " ".join(
+        L[7].split()[:4] + [f"{-float(x):+.8f}" for x in L[7].split()[4:]])),
+     NetworkError, 8, "on opposite sides of the surface"),
 ]
 
 
@@ -191,6 +199,23 @@ def test_reader_errors_name_the_line_and_the_fix(tmp_path, shared, name, edit, k
         read_network(path)
     assert e.value.path == str(path) and e.value.line == line, str(e.value)
     assert phrase in e.value.message, str(e.value)
+
+
+def test_node_normals_apart_warn_and_a_closed_curve_needs_three_samples(tmp_path):
+    # a closed curve of two samples, both node 0: one distinct point
+    path = tmp_path / "two.rawnet"
+    path.write_text("1\n0\n1\n2\n1 2\n0 0\n2\n0 1 0 0 0 0 1\n1 1 0 0 0 0 1\n")
+    with pytest.raises(NetworkError, match="curve 0 is closed but has 1 distinct sample"):
+        read_network(path)
+    # two great circles that measure their nodes' normals 40 degrees apart at one node
+    sn, _ = great_circles(curves=(0, 1))
+    c = sn.curves[0]
+    N = c.normals.copy()
+    k = int(c.node_at[0])
+    N[k] = np.cos(np.radians(40)) * N[k] + np.sin(np.radians(40)) * np.cross(c.tangents[k], N[k])
+    curves = (dataclasses.replace(c, normals=N),) + sn.curves[1:]
+    with pytest.warns(UserWarning, match="measure one node with normals 40 degrees apart"):
+        dataclasses.replace(sn, curves=curves)
 
 
 def test_non_unit_tangents_warn_and_are_normalised(tmp_path, shared):
