@@ -195,7 +195,9 @@ def test_slightly_long_normals_are_normalised_silently(scale):
     assert np.array_equal(net.normals[np.arange(len(P)) != 3], N[np.arange(len(P)) != 3])
 
 
-@pytest.mark.parametrize("scale", [1 + 2 * NORMAL_LENGTH_WARN, 1 - 2 * NORMAL_LENGTH_WARN, 3.0, 0.01])
+# 1e200 and up: the squares overflow, and the length taken naively is inf (the normal read as 0)
+@pytest.mark.parametrize("scale", [1 + 2 * NORMAL_LENGTH_WARN, 1 - 2 * NORMAL_LENGTH_WARN, 3.0, 0.01,
+                                   1e200, 1e300, 1.7e308])
 def test_non_unit_normals_warn_and_are_normalised(scale):
     P, _, curves = square()
     N = unit_rows(len(P))
@@ -204,18 +206,6 @@ def test_non_unit_normals_warn_and_are_normalised(scale):
     with pytest.warns(UserWarning, match=r"point 7 has length"):
         net = CurveNetwork(P, M, curves)
     np.testing.assert_allclose(np.linalg.norm(net.normals, axis=1), 1.0, rtol=0, atol=1e-15)
-    np.testing.assert_allclose(net.normals[7], N[7], rtol=0, atol=4 * np.finfo(float).eps)
-
-
-@pytest.mark.parametrize("scale", [1e200, 1e300, 1.7e308])
-def test_normals_whose_squares_overflow_are_normalised_too(scale):
-    # their length, taken naively, is inf, and the normal read as zero
-    P, _, curves = square()
-    N = unit_rows(len(P))
-    M = N.copy()
-    M[7] *= scale
-    with pytest.warns(UserWarning, match=r"point 7 has length"):
-        net = CurveNetwork(P, M, curves)
     np.testing.assert_allclose(net.normals[7], N[7], rtol=0, atol=4 * np.finfo(float).eps)
 
 
