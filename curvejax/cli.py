@@ -386,6 +386,7 @@ def main(argv=None) -> int:
     elif unknown:
         parser.error(f"unrecognized arguments: {' '.join(unknown)}")
     warnings.showwarning = _one_line_warning
+    previous = _on_terminate(_terminate)
     try:
         args.run(args)
     except CurvejaxError as e:
@@ -395,7 +396,27 @@ def main(argv=None) -> int:
                     "them: give them, one vn line per v, or tag the boundary curves with g boundary)")
         print(f"error: {e}{note}", file=sys.stderr)
         return 2
+    finally:
+        _on_terminate(previous)
     return 0
+
+
+def _terminate(signum, frame):
+    # as an exception, so that the writers' clean-up runs: a killed run leaves no temporary file
+    raise SystemExit(128 + signum)
+
+
+def _on_terminate(handler):
+    """Make ``handler`` SIGTERM's and return the one before (None, and nothing done, where
+    signals cannot be set: outside the main thread)."""
+    import signal
+
+    if handler is None:
+        return None
+    try:
+        return signal.signal(signal.SIGTERM, handler)
+    except ValueError:
+        return None
 
 
 if __name__ == "__main__":

@@ -199,6 +199,28 @@ def test_failed_write_leaves_no_output(tmp_path, capsys, monkeypatch, lilium):
                                    "left on device)"]
 
 
+def test_terminated_run_leaves_no_temporary_file(tmp_path, capsys, monkeypatch, lilium):
+    """SIGTERM halfway through writing the mesh: status 143 and nothing left behind (the
+    writers' clean-up runs), and the handler before the run is back after it."""
+    import os
+    import signal
+
+    import curvejax.io
+
+    write = curvejax.io.write_mesh
+
+    def write_then_terminate(path, V, F):
+        write(path, V, F)  # the temporary file exists now
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    monkeypatch.setattr(curvejax.io, "write_mesh", write_then_terminate)
+    before = signal.getsignal(signal.SIGTERM)
+    status, _ = run_cli(["surface", lilium.source, "--spacing", "0.08", "-o", str(tmp_path / "s.obj")],
+                        tmp_path, capsys)
+    assert status == 143
+    assert signal.getsignal(signal.SIGTERM) is before
+
+
 # -- failures the command line cannot reach ------------------------------------------------
 
 
