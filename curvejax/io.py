@@ -141,7 +141,11 @@ _MESH_STARTS = {"OFF": "OFF", "ply": "PLY", **{k: "OBJ" for k in ("v", "vn", "vt
 
 def _refuse_mesh(rows, name):
     """A triangle mesh given where a curve network belongs: say so, and what to use instead."""
-    kind = _MESH_STARTS.get(rows[0][1][0])
+    first = rows[0][1][0]
+    if first.startswith("#") and not any(t[0] in ("v", "f") for _, t in rows):
+        raise FormatError("this line is a comment, and a curve network file holds none: remove it "
+                          "and any other line that starts with #", name, rows[0][0])
+    kind = _MESH_STARTS.get(first)
     if kind is None and Path(name).suffix.lower() in MESH_FORMATS:
         kind = Path(name).suffix[1:].upper()
     if kind is not None:
@@ -283,6 +287,9 @@ def _read_rows(path, what: str) -> list[tuple[int, list[str]]]:
         raise FormatError(
             f"this is not UTF-8 text (byte 0x{data[e.start]:02x} cannot be decoded); give {what} "
             "as plain text", name, data.count(b"\n", 0, e.start) + 1) from None
+    if "\r" in text and "\n" not in text:
+        raise FormatError(f"its lines end in a carriage return alone (an old Mac convention); convert "
+                          f"them to line feeds (or CRLF) and give {what} again", name, 1)
     # split on "\n" only: str.splitlines also breaks at \v, \f and others, which would shift the
     # line numbers away from those an editor shows
     # the cyclic garbage collector would rescan the growing list of token lists over and over

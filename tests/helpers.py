@@ -53,6 +53,8 @@ MALFORMED = [
     ("non-numeric", edit(3, " 1 0 zero  0 0 1"), 3, "'zero' (field 3) is not a number"),
     ("five-numbers", edit(4, " 1 1 0  0 0"), 4, "but this one has 5"),
     ("seven-numbers", edit(4, LINES[3] + " 7"), 4, "but this one has 7"),
+    ("comment", "# a sphere\n" + VALID, 1, "a comment, and a curve network file holds none"),
+    ("comment-no-space", "#sphere\n" + VALID, 1, "a comment, and a curve network file holds none"),
     ("count-word", edit(1, "five"), 1, "number of points must be one non-negative integer"),
     ("count-negative", edit(1, "-5"), 1, "non-negative integer, found '-5'"),
     ("count-float", edit(1, "5.0"), 1, "non-negative integer, found '5.0'"),
@@ -77,6 +79,7 @@ MALFORMED = [
     ("trailing", VALID + "0\n 1 3\n", 12, "unexpected data from line 12 on"),
     ("trailing-after-blanks", VALID + "\n\n junk\n", 14, "unexpected data from line 14 on"),
     ("blank-lines-count", "\n\n" + edit(3, " 1 0 zero  0 0 1"), 5, "'zero'"),
+    ("cr-only", VALID.replace("\n", "\r"), 1, "end in a carriage return alone"),
     ("crlf-count", edit(6, " 0.5 0.5").replace("\n", "\r\n"), 6, "but this one has 2"),
 ]
 
