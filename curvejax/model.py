@@ -39,7 +39,7 @@ from .baselines import baseline_matrices, method4
 from .curvature import opposite_edges, targets_from_normals
 from .cycles import Cycles, find_cycles
 from .energy import EnergySystem, energy_matrices, energy_system, soft_matrix, soft_weights, solve_positions
-from .errors import NetworkError, SolveError, SpacingError
+from .errors import NetworkError, OptionError, SolveError, SpacingError
 from .geometry import normalize
 from .network import CurveNetwork
 from .operators import LaplacianPattern, cotangents, laplacian_and_areas, voronoi_areas
@@ -97,6 +97,12 @@ def discretize(net: CurveNetwork, spacing: float | None = None, layout=None) -> 
             raise net.locate(coarse) from None
         raise SpacingError(_SUGGESTED.sub(f"use a spacing of {round_up(ok)} or more", e.message),
                            ok) from None
+    except OptionError as e:  # too coarse for a patch
+        if spacing is not None:
+            raise
+        # the user gave none: say which spacing this was
+        raise OptionError(e.message.replace(f"spacing {h:.4g}", f"the default spacing {h:.4g} (the input's "
+                                            "median sample spacing)", 1)) from None
     # a patch whose projection folds is often a symptom of bad input (a file cut short, a curve
     # missing): say so, whatever is made of the result; one warning, naming the cut if any
     where = f"{net.source}: " if net.source else ""

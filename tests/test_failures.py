@@ -15,7 +15,7 @@ from typing import Callable
 
 import numpy as np
 import pytest
-from helpers import LINES, MALFORMED, bridged_squares, circle_net, edit, hanging_loop, lens
+from helpers import LINES, MALFORMED, VALID, bridged_squares, circle_net, edit, hanging_loop, lens
 
 import curvejax
 from curvejax import examples
@@ -112,6 +112,9 @@ FAILURES = [
     # the loop itself is sampled more finely (a triangle); then nothing is left inside it
     Failure("spacing-too-coarse-for-a-loop", lambda get: circle_net(True), OptionError,
             "spacing 10 leaves no vertex inside the patches", ("--spacing", "10")),
+    # no spacing given: the message says it is the default, which the user did not choose
+    Failure("default-spacing-too-coarse", lambda get: VALID, OptionError,
+            "the default spacing 1 (the input's median sample spacing) leaves no vertex inside the patches"),
     Failure("spacing-zero", lambda get: examples.sphere(spacing=0.3), OptionError,
             "spacing must be a positive number; got 0.0. Leave it out for the default, the median "
             "input sample spacing (0.318 for this network)", ("--spacing", "0")),
