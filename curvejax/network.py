@@ -208,12 +208,15 @@ class CurveNetwork:
                 "here can be taken at; rescale it (to about unit size)")
 
     def _normalised(self, N):
-        # scaled by the largest component first: the squares of a normal like (1e200, 1e200, 0)
-        # overflow, and its length would read as inf (and the normal as 0)
-        big = np.abs(N).max(axis=1)
-        direction = N / np.where(big > 0, big, 1.0)[:, None]
         with np.errstate(over="ignore"):
-            length = big * np.linalg.norm(direction, axis=1)
+            length = np.linalg.norm(N, axis=1)
+        # the squares of a normal like (1e200, 1e200, 0) overflow: its length, and its direction,
+        # from the normal scaled by its largest component
+        huge = ~np.isfinite(length)
+        big = np.abs(N[huge]).max(axis=1, keepdims=True)
+        direction = N[huge] / big
+        with np.errstate(over="ignore"):
+            length[huge] = big[:, 0] * np.linalg.norm(direction, axis=1)
         zero = np.flatnonzero(length < 1e-12)
         if zero.size:
             raise NetworkError(
@@ -231,10 +234,10 @@ class CurveNetwork:
             )
         # Rows already unit to rounding stay bit-identical, so that files round-trip exactly.
         scale = np.where(off > 4 * np.finfo(float).eps, length, 1.0)
-        huge = ~np.isfinite(scale)
         scale[huge] = 1.0
-        return np.where(huge[:, None], direction / np.linalg.norm(direction, axis=1, keepdims=True),
-                        N / scale[:, None])
+        out = N / scale[:, None]
+        out[huge] = direction / np.linalg.norm(direction, axis=1, keepdims=True)
+        return out
 
     def _check_curves(self):
         n = len(self.points)
