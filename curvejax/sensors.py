@@ -155,10 +155,10 @@ class Sensors:
             c = self.curves[ci]
             return f"curve {ci}, sample {j - first[ci] + 1}", (None if c.lines is None else int(c.lines[j - first[ci]]))
 
+        ends = np.r_[starts[1:], len(order)]
+        shared = np.flatnonzero(ends - starts >= 2)  # the points that several samples measure
         worst = (0.0, None)
-        for a, b in zip(starts, np.r_[starts[1:], len(order)]):
-            if b - a < 2:
-                continue
+        for a, b in zip(starts[shared], ends[shared]):
             k = order[a:b]
             cos = N[k] @ N[k].T
             i, j = np.unravel_index(np.argmin(cos), cos.shape)
