@@ -148,7 +148,7 @@ class Sensors:
         N = self.normals / np.linalg.norm(self.normals, axis=1, keepdims=True)
         order = np.argsort(self.point, kind="stable")
         starts = np.flatnonzero(np.diff(self.point[order], prepend=-1))
-        first = np.cumsum([0] + [len(c.s) for c in self.curves])
+        first = self.curve_starts
 
         def sample(j):
             ci = int(self.curve[j])
@@ -176,6 +176,11 @@ class Sensors:
             warnings.warn(f"{self.source + ': ' if self.source else ''}{wi}"
                           f"{f' (line {li})' if li else ''} and {wj} measure one node with normals "
                           f"{worst[0]:.0f} degrees apart; their mean is taken", stacklevel=3)
+
+    @property
+    def curve_starts(self) -> np.ndarray:
+        """``(C+1,)``: the index of each curve's first sample among the ``M``, then ``M``."""
+        return np.cumsum([0] + [len(c.s) for c in self.curves])
 
     def _error(self, message, line=None):
         return NetworkError(message, self.source, line if self.source else None)
@@ -298,11 +303,11 @@ class Sensors:
         """The chords (indices into :attr:`edges`) of each segment: a run of a curve between
         two consecutive points that are nodes of the network (points on two curves or more)."""
         use = np.bincount(self.point, minlength=self.n_points)
-        for c, start in zip(self.curves, np.cumsum([0] + [len(c.s) for c in self.curves])):
+        for c, start in zip(self.curves, self.curve_starts):
             if c.closed:
                 use[self.point[start]] -= 1  # the closing repeat is not a second use
         is_node = use >= 2
-        for c, start in zip(self.curves, np.cumsum([0] + [len(c.s) for c in self.curves])):
+        for c, start in zip(self.curves, self.curve_starts):
             if c.closed and not is_node[self.point[start:start + len(c.s)]].any():
                 is_node[self.point[start]] = True
         out = []
