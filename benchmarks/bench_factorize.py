@@ -15,7 +15,6 @@ This is the measurement behind ``solvers/direct.py``'s choice of factoriser.
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import time
 from pathlib import Path
@@ -26,6 +25,7 @@ import scipy.sparse.linalg as sla
 
 import curvejax
 from curvejax import examples
+from curvejax.cli import OneLineParser
 from curvejax.operators import laplacian_and_areas
 from curvejax.model import Problem
 from curvejax.propagate import biharmonic_matrix
@@ -96,7 +96,7 @@ def bench(h: float, runs: int) -> dict:
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = OneLineParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--spacings", type=float, nargs="+", default=[0.0363, 0.0255, 0.01817])
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results"))

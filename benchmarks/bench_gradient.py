@@ -30,7 +30,6 @@ default.
 
 from __future__ import annotations
 
-import argparse
 import csv
 import itertools
 import time
@@ -41,6 +40,7 @@ import numpy as np
 
 import curvejax
 from curvejax import examples
+from curvejax.cli import OneLineParser
 from curvejax.calibrate import Fit
 from curvejax.model import vertices_from_normals
 from curvejax.refine import MetricSolves
@@ -136,7 +136,7 @@ def bench(quick: bool = False, repeat: int = 20) -> list[dict]:
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = OneLineParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="a 0.05 sphere instead of Table 1's and the torus")
     ap.add_argument("--repeat", type=int, default=20)
     ap.add_argument("--csv", default=None, help="also write the rows to this CSV file")

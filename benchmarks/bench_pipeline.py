@@ -20,7 +20,6 @@ vertices, log-log). Without ``--out``, a full run updates the committed results
 
 from __future__ import annotations
 
-import argparse
 import itertools
 import json
 import resource
@@ -37,6 +36,7 @@ from tqdm import tqdm
 
 import curvejax
 from curvejax import examples
+from curvejax.cli import OneLineParser
 from curvejax.model import Problem, build_model, discretize, vertices_from_normals
 from curvejax.refine import MetricSolves
 
@@ -196,7 +196,7 @@ def growth_exponent(rows, shape, key="total") -> float:
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = OneLineParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="2.5k and 10k vertices, 3 runs")
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--sizes", type=int, nargs="+", default=[2500, 10000, 40000, 160000])

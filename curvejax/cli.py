@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import sys
 import warnings
 from pathlib import Path
@@ -150,6 +151,9 @@ def _check_outputs(*paths):
     for path, suffixes in paths:
         if path is None:
             continue
+        if path.endswith(("/", os.sep)):  # pathlib drops the slash: X.obj/ would write X.obj
+            raise OptionError(f"{path}: ends in a slash, which names a folder; give the path of the "
+                              "file to write")
         if Path(path).suffix.lower() not in suffixes:
             raise OptionError(f"{path}: the output must end in one of {', '.join(suffixes)}")
         folder = Path(path).resolve().parent
@@ -312,8 +316,10 @@ def _bench(args):
     _run_script(found["bench_pipeline"], args.rest)
 
 
-class _Parser(argparse.ArgumentParser):
-    """Usage errors as one line ``error: ...`` and status 2, like every other bad input."""
+class OneLineParser(argparse.ArgumentParser):
+    """Usage errors as one line ``error: ...`` and status 2, like every other bad input (the
+    experiments' and benchmarks' scripts parse with it too, so that ``reproduce`` and ``bench``
+    say so the same way)."""
 
     def error(self, message):
         print(f"error: {self.prog}: {message} (see --help)", file=sys.stderr)
@@ -323,7 +329,7 @@ class _Parser(argparse.ArgumentParser):
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
-    parser = _Parser(prog="curvejax", description=DESCRIPTION,
+    parser = OneLineParser(prog="curvejax", description=DESCRIPTION,
                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action="version", version=f"curvejax {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -372,6 +378,17 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _as_flags(message: str) -> str:
+    """``message`` with :func:`curvejax.surface`'s keywords as the command's flags:
+    ``soft_weight`` anywhere as ``--soft-weight`` (no word of a sentence), any other where it
+    is the subject of a check's "NAME must ...". The options' checks are the library's, and
+    name its keywords."""
+    for name in (*SURFACE_DEFAULTS, "spacing"):
+        where = rf"\b{name}\b" if "_" in name else rf"^{name}(?= must)"
+        message = re.sub(where, "--" + name.replace("_", "-"), message)
+    return message
+
+
 def _one_line_warning(message, category, filename, lineno, file=None, line=None):
     print(f"warning: {message}", file=sys.stderr)
 
@@ -390,6 +407,8 @@ def main(argv=None) -> int:
     try:
         args.run(args)
     except CurvejaxError as e:
+        if isinstance(e, OptionError) and args.command in ("surface", "tessellate"):
+            e = OptionError(_as_flags(e.message), e.path, e.line)
         note = ""
         if getattr(args, "inferred", False) and isinstance(e, NetworkError) and "normal" in e.message:
             note = (" (the normals were inferred from the curves, which the input gave without "

@@ -91,7 +91,7 @@ class Options:
                 raise OptionError("soft constraints (soft_weight) apply to method 'ours' only, not "
                                   f"{self.method!r}")
             if not _positive(self.soft_weight):
-                raise OptionError("soft_weight must be a positive number (or None for hard "
+                raise OptionError("soft_weight must be a positive number (leave it out for hard "
                                   f"constraints); got {self.soft_weight}")
         rounds = self.refine
         if rounds is not None:

@@ -14,6 +14,8 @@ import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 
+from curvejax.cli import OneLineParser
+
 
 #: The committed figures and tables: only a full run writes here unless told otherwise.
 PAPER_FIGS = Path(__file__).resolve().parents[1] / "paper_figs"
@@ -27,7 +29,7 @@ def arguments(doc: str, extra=None, argv=None) -> argparse.Namespace:
     ``extra(parser)`` adds; the description is the first paragraph of ``doc``. The default
     folder is the repository's ``paper_figs/`` for a full run and ``out/quick/`` for a quick one
     (:func:`output_folder`)."""
-    ap = argparse.ArgumentParser(description=doc.split("\n\n")[0])
+    ap = OneLineParser(description=doc.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="a coarse version, under two minutes")
     ap.add_argument("--out", type=Path, default=None,
                     help=f"output folder (default: {PAPER_FIGS.name}/ of the repository for a full "

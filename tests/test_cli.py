@@ -47,8 +47,15 @@ def test_tessellate_writes_flat_patches(tmp_path):
     (["surface", "missing.net", "-o", "{tmp}/x.obj"], "no such file"),
     (["surface", "--example", "sphere", "-o", "{tmp}/x.stl"], "must end in one of"),
     (["surface", "--example", "sphere", "-o", "{tmp}/nodir/x.obj"], "does not exist"),
-    (["surface", "--example", "sphere", "--spacing", "-1", "-o", "{tmp}/x.obj"], "spacing must be"),
-    (["surface", "--example", "sphere", "--soft-weight", "0", "-o", "{tmp}/x.obj"], "soft_weight"),
+    (["surface", "--example", "sphere", "-o", "{tmp}/x.obj/"], "x.obj/: ends in a slash"),  # not x.obj
+    # the library's checks, in the flags' names
+    (["surface", "--example", "sphere", "--spacing", "-1", "-o", "{tmp}/x.obj"], "error: --spacing must be"),
+    (["tessellate", "--example", "sphere", "--spacing", "0", "-o", "{tmp}/x.obj"], "error: --spacing must be"),
+    (["surface", "--example", "sphere", "--soft-weight", "0", "-o", "{tmp}/x.obj"],
+     "error: --soft-weight must be a positive number (leave it out for hard constraints)"),
+    (["surface", "--example", "sphere", "--soft-weight", "1", "--method", "biharmonic", "-o", "{tmp}/x.obj"],
+     "soft constraints (--soft-weight) apply to method 'ours' only"),
+    (["surface", "--example", "sphere", "--refine", "-1", "-o", "{tmp}/x.obj"], "error: --refine must be"),
     (["surface", "-o", "{tmp}/x.obj"], "either an input"),
     (["surface", "--example", "cube", "-o", "{tmp}/x.obj"], "invalid choice"),
     (["surface", "--example", "sphere", "-o", "{tmp}/" + "a" * 300 + ".obj"], "longer than the 255"),
@@ -119,6 +126,16 @@ def test_bench_passes_its_options_on(monkeypatch):
     with pytest.raises(SystemExit) as e:
         main(["surface", "--example", "sphere", "--no-such-option"])
     assert e.value.code == 2
+
+
+@pytest.mark.parametrize("argv", [["bench", "--bogus"], ["reproduce", "table1", "--bogus"]])
+def test_scripts_refuse_an_unknown_option_in_one_line(capsys, argv):
+    """The scripts behind ``bench`` and ``reproduce`` parse as the command does: one line, no
+    usage block."""
+    assert _status(argv) == 2
+    err = [line for line in capsys.readouterr().err.strip().splitlines() if not line.startswith("== ")]
+    assert err == [f"error: {argv[-2] if argv[0] == 'reproduce' else 'bench_pipeline'}.py: "
+                   "unrecognized arguments: --bogus (see --help)"]
 
 
 def test_scripts_without_tqdm_say_what_to_install(monkeypatch, capsys):
