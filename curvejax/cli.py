@@ -405,7 +405,14 @@ def main(argv=None) -> int:
     warnings.showwarning = _one_line_warning
     previous = _on_terminate(_terminate)
     try:
-        args.run(args)
+        if args.command in ("surface", "tessellate"):
+            # a failed run prints its error alone; one that succeeds, each warning once, after it
+            with warnings.catch_warnings(record=True) as caught:
+                args.run(args)
+            for message in dict.fromkeys(str(w.message) for w in caught):
+                print(f"warning: {message}", file=sys.stderr)
+        else:  # the scripts run for minutes: their warnings as they come
+            args.run(args)
     except CurvejaxError as e:
         if isinstance(e, OptionError) and args.command in ("surface", "tessellate"):
             e = OptionError(_as_flags(e.message), e.path, e.line)

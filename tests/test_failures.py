@@ -116,7 +116,7 @@ FAILURES = [
     Failure("default-spacing-too-coarse", lambda get: VALID, OptionError,
             "the default spacing 1 (the input's median sample spacing) leaves no vertex inside the patches"),
     Failure("spacing-zero", lambda get: examples.sphere(spacing=0.3), OptionError,
-            "spacing must be a positive number; got 0.0. Leave it out for the default, the median "
+            "--spacing must be a positive number; got 0.0. Leave it out for the default, the median "
             "input sample spacing (0.318 for this network)", ("--spacing", "0")),
     Failure("mesh-given-as-network", lambda get: "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n", FormatError,
             "{path}, line 1: this is a triangle mesh (OFF), not a curve network: give a .net",
@@ -183,6 +183,18 @@ def test_non_unit_normals_are_normalised_with_a_one_line_warning(tmp_path, capsy
     err = capsys.readouterr().err.strip().splitlines()
     assert err == [f"warning: {path}: normals are not unit (point 7 has length 3); normalising them"]
     assert out.stat().st_size > 0
+
+
+def test_a_failed_run_prints_its_error_alone(tmp_path, capsys, lilium):
+    """A warning before the failure (non-unit normals, then a spacing far too fine) is not
+    printed: the one line is the error's."""
+    lines = open(lilium.source).read().split("\n")
+    row = lines[8].split()
+    lines[8] = " ".join(row[:3] + [repr(3 * float(v)) for v in row[3:]])
+    path = tmp_path / "long.net"
+    path.write_text("\n".join(lines))
+    status, err = run_cli(["surface", str(path), "--spacing", "1e-7", "-o", str(tmp_path / "x.obj")], tmp_path, capsys)
+    assert status == 2 and len(err) == 1 and err[0].startswith("error: ") and "spacing 1e-07" in err[0], err
 
 
 def test_failed_write_leaves_no_output(tmp_path, capsys, monkeypatch, lilium):
