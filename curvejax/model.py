@@ -45,7 +45,7 @@ from .network import CurveNetwork
 from .operators import LaplacianPattern, cotangents, laplacian_and_areas, voronoi_areas
 from .options import HOST_BASELINES, Options
 from .propagate import biharmonic_matrix, propagate, propagate_normals
-from .refine import (ROUND_CURVATURE, Rounds, largest_move, may_go_on, network_size, normal_update,
+from .refine import (ROUND_CURVATURE, Rounds, largest_move, may_go_on, network_size, round_update,
                      refined, taken)
 from .resample import Resampling, resample, round_up
 from .solvers import (SolvedProduct, min_quad_with_fixed, raised_as_solve_error, shared_analyses,
@@ -509,10 +509,10 @@ def refine_on_host(problem: Problem, normals_in, options: Options, rounds: int, 
         model, _ = build_model(problem, options, many_solves=True, initial=V, fits=fits)
         X, N_round, _, h_round, _ = evaluate(model, normals_in, {}, problem)
         del model
-        X = normal_update(V, X, problem.F)
+        X, across = round_update(V, X, problem.F)
         for k in list(going):
             p = parts[k]
-            moves[k].append(largest_move(V[p], X[p], sizes[k]))
+            moves[k].append(largest_move(V[p], across[p], sizes[k]))
             if taken(moves[k], fitted[k]):
                 V[p], N_star[p], h[p] = X[p], N_round[p], h_round[p]
                 counts[k] += 1

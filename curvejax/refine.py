@@ -65,6 +65,12 @@ MIN_FRACTION = 0.01
 #: normals is not a fixed point (its cotangent Laplacian is not normal to it where it is
 #: irregularly sampled) and the rounds stop well short of it (``experiments/refinement_normals.py``).
 ROUND_CURVATURE = "vector"
+#: The share of a round's tangential update that is kept (:func:`round_update`): 0, only the
+#: part along the current surface's normals. A round's step (:func:`taken`) is its normal part
+#: whatever this is, since a move along the surface does not change it. Larger shares gain on
+#: the airplane's sparse plane sets and lose on others (``experiments/tangential.py``). Read
+#: when a round runs on the host, and when a differentiable map is traced.
+TANGENTIAL = 0.0
 
 
 def taken(moves, fitted: bool = False) -> bool:
@@ -102,6 +108,16 @@ def normal_update(V: np.ndarray, X: np.ndarray, F: np.ndarray) -> np.ndarray:
     normals ``n`` of the mesh ``V, F``; the tangential part is dropped."""
     N = vertex_normals(V, F)
     return V + np.sum((X - V) * N, axis=1, keepdims=True) * N
+
+
+def round_update(V: np.ndarray, X: np.ndarray, F: np.ndarray, share: float | None = None):
+    """``(update (n,3), across (n,3))``: the round's update from ``V`` to its solve ``X (n,3)``,
+    ``across`` its part along ``V``'s vertex normals (:func:`normal_update`) plus ``share``
+    (default :data:`TANGENTIAL`) of the rest, and ``across`` itself, whose largest move is the
+    round's step."""
+    share = TANGENTIAL if share is None else share
+    P = normal_update(V, X, F)
+    return (P if share == 0 else P + share * (X - P)), P
 
 
 def network_size(X_c: np.ndarray) -> float:
@@ -219,8 +235,9 @@ def refine_round(r: Rounds, V: jax.Array, N_c: jax.Array):
     metric of ``V``, ``N*`` propagated with it (fitted on ``r.fits``' patches; not propagated
     where they hold every free vertex), formula (1)'s vector ``H`` on ``V`` and ``N*``
     (:data:`ROUND_CURVATURE`), the solve of (3) with energy (2) (area weights:
-    ``L_s M^-1 L_s V_f = -L_s M^-1 L_s V_c - L_s H``), and the normal part of the update:
-    ``(V', N* (n,3), h (n,))``, ``h = H . N*``."""
+    ``L_s M^-1 L_s V_f = -L_s M^-1 L_s V_c - L_s H``), and the normal part of the update
+    (with :data:`TANGENTIAL` of the rest, as :func:`round_update`): ``(V', N* (n,3), h (n,))``,
+    ``h = H . N*``."""
     n, c = V.shape[0], r.X_c.shape[0]
     C = V[r.F]
     values = _laplacian_values(C, r.slot, r.index.shape[0])
@@ -253,5 +270,6 @@ def refine_round(r: Rounds, V: jax.Array, N_c: jax.Array):
     H = targets_from_hvec(hvec, N, ROUND_CURVATURE, r.rim)
     X = jnp.concatenate([r.X_c, solve(-Q(known(r.X_c))[c:] - L(H)[c:])])
     nv = vertex_normals_jax(V, r.F)
-    return V + dot(X - V, nv)[:, None] * nv, N, dot(H, N)
+    P = V + dot(X - V, nv)[:, None] * nv  # as round_update
+    return (P if TANGENTIAL == 0 else P + TANGENTIAL * (X - P)), N, dot(H, N)
 

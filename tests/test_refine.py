@@ -10,7 +10,7 @@ from curvejax.errors import OptionError
 from curvejax.geometry import vertex_normals
 from curvejax.options import ROUNDS
 from curvejax.refine import (FIRST_STEP, MIN_FRACTION, largest_move, network_size,
-                             may_go_on, normal_update, rounds_taken, taken)
+                             may_go_on, normal_update, round_update, rounds_taken, taken)
 from helpers import gradient_against_central_differences
 
 
@@ -41,6 +41,33 @@ def test_normal_update_keeps_only_the_part_along_the_normals():
     across = rng.standard_normal(len(V))
     X = V + 0.1 * tangential + across[:, None] * [0, 0, 1.0]
     np.testing.assert_allclose(normal_update(V, X, F), V + across[:, None] * [0, 0, 1.0], atol=1e-15)
+
+
+def test_round_update_keeps_its_share_of_the_tangential_part():
+    V, F = grid()
+    rng = np.random.default_rng(1)
+    tangential = 0.1 * np.c_[rng.standard_normal((len(V), 2)), np.zeros(len(V))]
+    across = rng.standard_normal(len(V))[:, None] * [0, 0, 1.0]
+    for share in (0.0, 0.25, 1.0):
+        update, normal = round_update(V, V + tangential + across, F, share)
+        np.testing.assert_allclose(normal, V + across, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(update, V + across + share * tangential, rtol=0, atol=1e-15)
+
+
+def test_tangential_share_in_the_map_as_in_the_surface(lilium, monkeypatch):
+    """With a share of the tangential update kept (``refine.TANGENTIAL``), the differentiable
+    map takes the rounds ``surface()`` takes and gives its vertices; the surface differs from
+    the default's, whose rounds keep the normal part alone."""
+    from curvejax import refine
+
+    h = 0.08
+    default = curvejax.surface(lilium, spacing=h)
+    monkeypatch.setattr(refine, "TANGENTIAL", 0.5)
+    s = curvejax.surface(lilium, spacing=h)
+    fn, n0 = curvejax.normals_to_vertices(lilium, spacing=h)
+    assert fn.model.rounds.rounds == s.rounds[0] >= 2
+    np.testing.assert_allclose(np.asarray(fn(n0)), s.vertices, rtol=0, atol=1e-11)
+    assert np.abs(s.vertices - default.vertices).max() > 1e-4
 
 
 def test_largest_move_is_in_units_of_the_network_size_which_a_rigid_motion_keeps():
