@@ -46,7 +46,7 @@ from .operators import LaplacianPattern, cotangents, laplacian_and_areas, vorono
 from .options import HOST_BASELINES, Options
 from .propagate import biharmonic_matrix, propagate, propagate_normals
 from .refine import (ROUND_CURVATURE, Rounds, largest_move, may_go_on, network_size, round_update,
-                     refined, taken)
+                     refined, taken, tangential_shares)
 from .resample import Resampling, resample, round_up
 from .solvers import (SolvedProduct, min_quad_with_fixed, raised_as_solve_error, shared_analyses,
                       solver_of)
@@ -500,7 +500,7 @@ def refine_on_host(problem: Problem, normals_in, options: Options, rounds: int, 
     sizes = [network_size(problem.X_c[p[p < c]]) for p in parts]  # the curve vertices come first
     moves = [[largest_move(first.initial_vertices[p], V[p], size)] for p, size in zip(parts, sizes)]
     on = fitted_vertices(fits, problem.n)
-    fitted = [bool(on[p[p >= c]].all()) for p in parts]
+    fitted, share = [bool(on[p[p >= c]].all()) for p in parts], tangential_shares(on)
     counts, going = [0] * len(parts), list(range(len(parts)))
     for _ in range(rounds):
         if not going:
@@ -509,7 +509,7 @@ def refine_on_host(problem: Problem, normals_in, options: Options, rounds: int, 
         model, _ = build_model(problem, options, many_solves=True, initial=V, fits=fits)
         X, N_round, _, h_round, _ = evaluate(model, normals_in, {}, problem)
         del model
-        X, across = round_update(V, X, problem.F)
+        X, across = round_update(V, X, problem.F, share)
         for k in list(going):
             p = parts[k]
             moves[k].append(largest_move(V[p], across[p], sizes[k]))

@@ -65,11 +65,12 @@ MIN_FRACTION = 0.01
 #: normals is not a fixed point (its cotangent Laplacian is not normal to it where it is
 #: irregularly sampled) and the rounds stop well short of it (``experiments/refinement_normals.py``).
 ROUND_CURVATURE = "vector"
-#: The share of a round's tangential update that is kept (:func:`round_update`): 0, only the
-#: part along the current surface's normals. A round's step (:func:`taken`) is its normal part
-#: whatever this is, since a move along the surface does not change it. Larger shares gain on
-#: the airplane's sparse plane sets and lose on others (``experiments/tangential.py``). Read
-#: when a round runs on the host, and when a differentiable map is traced.
+#: The share of a round's tangential update that is kept where ``N*`` is propagated
+#: (:func:`tangential_shares`, :func:`round_update`): 0, only the part along the current
+#: surface's normals. A round's step (:func:`taken`) is its normal part whatever this is, since
+#: a move along the surface does not change it. Larger shares gain on the airplane's sparse
+#: plane sets and lose on others (``experiments/tangential.py``). Read when a round runs on the
+#: host, and when a differentiable map is built.
 TANGENTIAL = 0.0
 
 
@@ -110,14 +111,23 @@ def normal_update(V: np.ndarray, X: np.ndarray, F: np.ndarray) -> np.ndarray:
     return V + np.sum((X - V) * N, axis=1, keepdims=True) * N
 
 
-def round_update(V: np.ndarray, X: np.ndarray, F: np.ndarray, share: float | None = None):
+def tangential_shares(fitted: np.ndarray) -> np.ndarray:
+    """``(n,)``: the share of the tangential update each vertex keeps, :data:`TANGENTIAL` where
+    its ``N*`` is propagated and 0 where it is a fit's (``fitted (n,)``, as
+    ``algebraic.fitted_vertices``): a fitted field has no bias for the rounds to make up for,
+    and its rounds reach the exact normals' surface; keeping half the tangential part there left
+    the tilted ellipsoid 1.4-2.3% further off (``experiments/tangential.py``)."""
+    return np.where(np.asarray(fitted, bool), 0.0, TANGENTIAL)
+
+
+def round_update(V: np.ndarray, X: np.ndarray, F: np.ndarray, share):
     """``(update (n,3), across (n,3))``: the round's update from ``V`` to its solve ``X (n,3)``,
     ``across`` its part along ``V``'s vertex normals (:func:`normal_update`) plus ``share``
-    (default :data:`TANGENTIAL`) of the rest, and ``across`` itself, whose largest move is the
-    round's step."""
-    share = TANGENTIAL if share is None else share
+    (a number or ``(n,)``, :func:`tangential_shares`) of the rest, and ``across`` itself, whose
+    largest move is the round's step."""
     P = normal_update(V, X, F)
-    return (P if share == 0 else P + share * (X - P)), P
+    share = np.asarray(share, float)
+    return (P + (share[:, None] if share.ndim else share) * (X - P) if share.any() else P), P
 
 
 def network_size(X_c: np.ndarray) -> float:
@@ -184,10 +194,11 @@ class Rounds:
     """What :func:`refined` needs: the faces ``F (m,3)``, ``slot (m,12)`` and ``index (nnz,2)``
     of the Laplacian's pattern (``operators.LaplacianPattern``), the open-boundary vertices
     ``rim (n,)``, the curve positions ``X_c (c,3)``, the rounds ``count (n,)`` that each
-    vertex's component takes, the patches whose ``N*`` is fitted (``algebraic.PatchFits``);
-    static: the host solves, the most rounds any component takes and whether any free vertex's
-    ``N*`` is propagated (else every one is fitted, and a round makes one solve, not two). Hard
-    constraints and the area energy (the defaults) only."""
+    vertex's component takes, the patches whose ``N*`` is fitted (``algebraic.PatchFits``),
+    each vertex's share of the tangential update ``share (n,)`` (:func:`tangential_shares`);
+    static: the host solves, the most rounds any component takes, whether any free vertex's
+    ``N*`` is propagated (else every one is fitted, and a round makes one solve, not two) and
+    whether any share is not 0. Hard constraints and the area energy (the defaults) only."""
 
     F: jax.Array
     slot: jax.Array
@@ -196,9 +207,11 @@ class Rounds:
     X_c: jax.Array
     count: jax.Array
     fits: tuple[PatchFits, ...]
+    share: jax.Array
     solves: MetricSolves = field(metadata=dict(static=True))
     rounds: int = field(metadata=dict(static=True))
     propagate: bool = field(default=True, metadata=dict(static=True))
+    tangential: bool = field(default=False, metadata=dict(static=True))
 
     @classmethod
     def of(cls, F, pattern, X_c, counts, fits: tuple[PatchFits, ...] = ()) -> "Rounds":
@@ -207,13 +220,13 @@ class Rounds:
         counts = np.asarray(counts, np.int64)
         if counts.max(initial=0) < 1:
             raise ValueError(f"Rounds needs at least one round, got {counts.tolist()}")
-        c = len(X_c)
-        propagate = not fitted_vertices(fits, pattern.n)[c:].all()
+        c, fitted = len(X_c), fitted_vertices(fits, pattern.n)
+        share = tangential_shares(fitted)
         return cls(jnp.asarray(F), jnp.asarray(pattern.slot),
                    jnp.asarray(np.stack([pattern.rows, pattern.cols], 1)),
                    jnp.asarray(pattern.open_boundary()), jnp.asarray(X_c),
-                   jnp.asarray(counts[pattern.components]), tuple(fits),
-                   MetricSolves(pattern, c), int(counts.max()), propagate)
+                   jnp.asarray(counts[pattern.components]), tuple(fits), jnp.asarray(share),
+                   MetricSolves(pattern, c), int(counts.max()), not fitted[c:].all(), bool(share.any()))
 
 
 def refined(r: Rounds, V: jax.Array, N_c: jax.Array, N: jax.Array, h: jax.Array):
@@ -271,5 +284,5 @@ def refine_round(r: Rounds, V: jax.Array, N_c: jax.Array):
     X = jnp.concatenate([r.X_c, solve(-Q(known(r.X_c))[c:] - L(H)[c:])])
     nv = vertex_normals_jax(V, r.F)
     P = V + dot(X - V, nv)[:, None] * nv  # as round_update
-    return (P if TANGENTIAL == 0 else P + TANGENTIAL * (X - P)), N, dot(H, N)
+    return (P + r.share[:, None] * (X - P) if r.tangential else P), N, dot(H, N)
 

@@ -4,7 +4,8 @@
 
 Each round of ``refine.py`` keeps the part of its update along the current surface's normals
 (``refine.round_update``). This keeps a share ``s`` (:data:`SHARES`, ``refine.TANGENTIAL``) of
-the rest too; a round's step, which the stopping rule reads, stays the normal part's. For every
+the rest too, where ``N*`` is propagated (``refine.tangential_shares``: a fitted patch keeps
+none); a round's step, which the stopping rule reads, stays the normal part's. For every
 network with a truth (``_experiment.with_truth``: the analytic ones and the real shapes, at
 1.5x, 1x and 0.75x their default spacing) and the airplane's 14 plane sets of
 ``experiments/density.py`` (default spacing), the RMS distance of the output vertices to the
@@ -18,15 +19,18 @@ Writes DIR/tangential.csv (one row per network and spacing) and DIR/tangential.m
 
 from __future__ import annotations
 
+import sys
 import warnings
+from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
-import curvejax
-from curvejax import examples, metrics, refine
-from _experiment import ANALYTIC, arguments, print_rows, with_truth, write_csv
-from density import OFFSETS, PLANES
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import curvejax  # noqa: E402
+from curvejax import examples, metrics, refine  # noqa: E402
+from _experiment import ANALYTIC, arguments, print_rows, with_truth, write_csv  # noqa: E402
+from density import OFFSETS, PLANES  # noqa: E402
 
 SHARES, QUICK_SHARES = (0.0, 0.5, 1.0), (0.0, 0.5)
 FACTORS = (1.5, 1.0, 0.75)

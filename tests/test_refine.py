@@ -10,7 +10,8 @@ from curvejax.errors import OptionError
 from curvejax.geometry import vertex_normals
 from curvejax.options import ROUNDS
 from curvejax.refine import (FIRST_STEP, MIN_FRACTION, largest_move, network_size,
-                             may_go_on, normal_update, round_update, rounds_taken, taken)
+                             may_go_on, normal_update, round_update, rounds_taken, taken,
+                             tangential_shares)
 from helpers import gradient_against_central_differences
 
 
@@ -48,10 +49,26 @@ def test_round_update_keeps_its_share_of_the_tangential_part():
     rng = np.random.default_rng(1)
     tangential = 0.1 * np.c_[rng.standard_normal((len(V), 2)), np.zeros(len(V))]
     across = rng.standard_normal(len(V))[:, None] * [0, 0, 1.0]
-    for share in (0.0, 0.25, 1.0):
+    shares = rng.uniform(0, 1, len(V))
+    for share in (0.0, 0.25, 1.0, shares):
         update, normal = round_update(V, V + tangential + across, F, share)
         np.testing.assert_allclose(normal, V + across, rtol=0, atol=1e-15)
-        np.testing.assert_allclose(update, V + across + share * tangential, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(update, V + across + np.c_[share] * tangential if np.ndim(share)
+                                   else V + across + share * tangential, rtol=0, atol=1e-15)
+
+
+def test_fitted_vertices_keep_no_tangential_share(monkeypatch):
+    from curvejax import refine
+
+    monkeypatch.setattr(refine, "TANGENTIAL", 0.5)
+    np.testing.assert_array_equal(tangential_shares(np.array([True, False, False, True])), [0, 0.5, 0.5, 0])
+    # the sphere's patches are all fitted: its surface is the default's, to the bit
+    net = examples.sphere(spacing=0.2)
+    monkeypatch.setattr(refine, "TANGENTIAL", 0.0)
+    default = curvejax.surface(net, spacing=0.2)
+    monkeypatch.setattr(refine, "TANGENTIAL", 0.5)
+    assert default.rounds == (1,)
+    np.testing.assert_array_equal(curvejax.surface(net, spacing=0.2).vertices, default.vertices)
 
 
 def test_tangential_share_in_the_map_as_in_the_surface(lilium, monkeypatch):
