@@ -11,7 +11,8 @@ surface ``V``: cotangent weights and areas of ``V``, ``N*`` propagated with them
 - The round's map moves vertices along the surface as well as across it, and repeated rounds
   let that tangential drift grow until triangles degenerate: only the part of each update along
   the current surface's normals is kept (:func:`normal_update`), which leaves the sampling
-  that the planar triangulation gave.
+  that the planar triangulation gave (:data:`TANGENTIAL` keeps a share of the rest, a lead
+  measured in ``experiments/tangential.py`` and off by default).
 - Where ``V*`` is close to the shape (analytic networks), a first round moves the surface by
   little and leaves it no better, often slightly worse; where ``V*`` is far off (real shapes),
   it moves it by much more and brings it closer. Measured against the network's size (the RMS
@@ -249,7 +250,7 @@ def refine_round(r: Rounds, V: jax.Array, N_c: jax.Array):
     where they hold every free vertex), formula (1)'s vector ``H`` on ``V`` and ``N*``
     (:data:`ROUND_CURVATURE`), the solve of (3) with energy (2) (area weights:
     ``L_s M^-1 L_s V_f = -L_s M^-1 L_s V_c - L_s H``), and the normal part of the update
-    (with :data:`TANGENTIAL` of the rest, as :func:`round_update`): ``(V', N* (n,3), h (n,))``,
+    (with ``r.share`` of the rest, as :func:`round_update`): ``(V', N* (n,3), h (n,))``,
     ``h = H . N*``."""
     n, c = V.shape[0], r.X_c.shape[0]
     C = V[r.F]
