@@ -380,12 +380,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _as_flags(message: str) -> str:
     """``message`` with :func:`curvejax.surface`'s keywords as the command's flags:
-    ``soft_weight`` anywhere as ``--soft-weight`` (no word of a sentence), any other where it
-    is the subject of a check's "NAME must ...". The options' checks are the library's, and
-    name its keywords."""
+    ``solver='direct'`` as ``--solver direct``, ``(refine)`` as ``(--refine)``, ``soft_weight``
+    anywhere as ``--soft-weight`` (no word of a sentence), any other where it is the subject of
+    a check's "NAME must ...". The checks are the library's, and name its keywords."""
     for name in (*SURFACE_DEFAULTS, "spacing"):
-        where = rf"\b{name}\b" if "_" in name else rf"^{name}(?= must)"
-        message = re.sub(where, "--" + name.replace("_", "-"), message)
+        flag = "--" + name.replace("_", "-")
+        message = re.sub(rf"\b{name}='([^']*)'", rf"{flag} \1", message)
+        message = message.replace(f"({name})", f"({flag})")
+        message = re.sub(rf"\b{name}\b" if "_" in name else rf"^{name}(?= must)", flag, message)
     return message
 
 
@@ -414,13 +416,14 @@ def main(argv=None) -> int:
         else:  # the scripts run for minutes: their warnings as they come
             args.run(args)
     except CurvejaxError as e:
-        if isinstance(e, OptionError) and args.command in ("surface", "tessellate"):
-            e = OptionError(_as_flags(e.message), e.path, e.line)
+        text = str(e)
+        if args.command in ("surface", "tessellate"):
+            text = text.replace(e.message, _as_flags(e.message))
         note = ""
         if getattr(args, "inferred", False) and isinstance(e, NetworkError) and "normal" in e.message:
             note = (" (the normals were inferred from the curves, which the input gave without "
                     "them: give them, one vn line per v, or tag the boundary curves with g boundary)")
-        print(f"error: {e}{note}", file=sys.stderr)
+        print(f"error: {text}{note}", file=sys.stderr)
         return 2
     finally:
         _on_terminate(previous)

@@ -128,6 +128,16 @@ def test_bench_passes_its_options_on(monkeypatch):
     assert e.value.code == 2
 
 
+def test_messages_name_the_flags():
+    from curvejax.cli import _as_flags
+
+    assert (_as_flags("use solver='direct', or fewer rounds (refine); soft_weight=None")
+            == "use --solver direct, or fewer rounds (--refine); --soft-weight=None")
+    assert _as_flags("refine must be an integer") == "--refine must be an integer"
+    # words of a sentence stay
+    assert _as_flags("the method of the spacing refine") == "the method of the spacing refine"
+
+
 @pytest.mark.parametrize("argv", [["bench", "--bogus"], ["reproduce", "table1", "--bogus"]])
 def test_scripts_refuse_an_unknown_option_in_one_line(capsys, argv):
     """The scripts behind ``bench`` and ``reproduce`` parse as the command does: one line, no

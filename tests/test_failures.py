@@ -257,13 +257,14 @@ def test_cg_not_converged_through_the_cli(tmp_path, capsys):
     write_net(path, lens(0.6, k=35))
     argv = ["surface", str(path), "--spacing", "0.025", "-o", str(tmp_path / "lens.obj")]
     status, err = run_cli(argv + ["--solver", "cg"], tmp_path, capsys)
-    # the lens's back patch folds when projected and is developed: a warning line comes first
-    assert status == 2 and [line.split(":")[0] for line in err] == ["warning", "error"], err
-    assert "patches [1] folded when projected" in err[0]
+    # the lens's back patch folds when projected and is developed: its warning is not printed
+    # with the error, which is the one line
+    assert status == 2 and len(err) == 1, err
     # CG raises inside the compiled solve, before the host could check the residual
     assert re.match(r"error: the CG solve did not converge: it stopped at its limit of [0-9]+ "
-                    r"iterations \(relative tolerance 1e-12\); use solver='direct'", err[1]), err[1]
+                    r"iterations \(relative tolerance 1e-12\); use --solver direct", err[0]), err[0]
     assert main(argv + ["--solver", "direct"]) == 0
+    assert "patches [1] folded when projected" in capsys.readouterr().err  # a run that succeeds warns
 
 
 def test_biharmonic_surface_far_outside_its_curves_is_refused(tmp_path, capsys, monkeypatch):
