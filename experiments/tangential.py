@@ -40,12 +40,13 @@ def row(name, net, distance, spacing, shares) -> dict:
     rms = lambda s: float(np.sqrt(np.mean(distance(s.vertices) ** 2)))  # noqa: E731
     one = curvejax.surface(net, spacing=spacing, refine=0)
     out = dict(network=name, spacing=one.spacing, vertices=len(one.vertices), one_shot=rms(one))
+    before = refine.TANGENTIAL
     for share in shares:
         refine.TANGENTIAL = share
         try:
             s = curvejax.surface(net, spacing=one.spacing)
         finally:
-            refine.TANGENTIAL = 0.0
+            refine.TANGENTIAL = before
         out[f"share{share:g}"], out[f"rounds{share:g}"] = rms(s), ",".join(map(str, s.rounds))
     return out
 
