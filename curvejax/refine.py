@@ -127,8 +127,8 @@ def round_update(V: np.ndarray, X: np.ndarray, F: np.ndarray, share):
     (a number or ``(n,)``, :func:`tangential_shares`) of the rest, and ``across`` itself, whose
     largest move is the round's step."""
     P = normal_update(V, X, F)
-    share = np.asarray(share, float)
-    return (P + (share[:, None] if share.ndim else share) * (X - P) if share.any() else P), P
+    share = np.reshape(np.asarray(share, float), (-1, 1))  # a number or one per vertex
+    return (P + share * (X - P) if share.any() else P), P
 
 
 def network_size(X_c: np.ndarray) -> float:

@@ -53,8 +53,8 @@ def test_round_update_keeps_its_share_of_the_tangential_part():
     for share in (0.0, 0.25, 1.0, shares):
         update, normal = round_update(V, V + tangential + across, F, share)
         np.testing.assert_allclose(normal, V + across, rtol=0, atol=1e-15)
-        np.testing.assert_allclose(update, V + across + np.c_[share] * tangential if np.ndim(share)
-                                   else V + across + share * tangential, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(update, V + across + np.reshape(share, (-1, 1)) * tangential,
+                                   rtol=0, atol=1e-15)
 
 
 def test_fitted_vertices_keep_no_tangential_share(monkeypatch):
