@@ -11,6 +11,7 @@ network constrains its curve vertices) and is tested through surface_mesh."""
 import re
 import warnings
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Callable
 
 import numpy as np
@@ -169,13 +170,19 @@ def test_failure_is_one_error_line_status_2_and_no_output(tmp_path, capsys, requ
         discretize(read_net(path), spacing)
 
 
-def test_non_unit_normals_are_normalised_with_a_one_line_warning(tmp_path, capsys, lilium):
-    """Normals of any non-zero length are data: normalised, with one warning line past 1e-3."""
+def long_normal_lilium(tmp_path, lilium) -> Path:
+    """``lilium.net`` with point 7's normal three times as long, written to ``tmp_path``."""
     lines = open(lilium.source).read().split("\n")
     row = lines[8].split()  # point 7
     lines[8] = " ".join(row[:3] + [repr(3 * float(v)) for v in row[3:]])
     path = tmp_path / "long.net"
     path.write_text("\n".join(lines))
+    return path
+
+
+def test_non_unit_normals_are_normalised_with_a_one_line_warning(tmp_path, capsys, lilium):
+    """Normals of any non-zero length are data: normalised, with one warning line past 1e-3."""
+    path = long_normal_lilium(tmp_path, lilium)
     with pytest.warns(UserWarning, match="point 7 has length 3"):
         np.testing.assert_allclose(read_net(path).normals, lilium.normals, rtol=0, atol=1e-15)
     out = tmp_path / "long.obj"
@@ -188,11 +195,7 @@ def test_non_unit_normals_are_normalised_with_a_one_line_warning(tmp_path, capsy
 def test_a_failed_run_prints_its_error_alone(tmp_path, capsys, lilium):
     """A warning before the failure (non-unit normals, then a spacing far too fine) is not
     printed: the one line is the error's."""
-    lines = open(lilium.source).read().split("\n")
-    row = lines[8].split()
-    lines[8] = " ".join(row[:3] + [repr(3 * float(v)) for v in row[3:]])
-    path = tmp_path / "long.net"
-    path.write_text("\n".join(lines))
+    path = long_normal_lilium(tmp_path, lilium)
     status, err = run_cli(["surface", str(path), "--spacing", "1e-7", "-o", str(tmp_path / "x.obj")], tmp_path, capsys)
     assert status == 2 and len(err) == 1 and err[0].startswith("error: ") and "spacing 1e-07" in err[0], err
 
