@@ -25,7 +25,7 @@ from typing import NamedTuple
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.interpolate import CubicSpline, PPoly
+from scipy.interpolate import CubicSpline
 
 from .errors import NetworkError, OptionError, SpacingError
 from .network import CurveNetwork
@@ -120,7 +120,7 @@ def resample(net: CurveNetwork, spacing: float) -> Resampling:
             for samples in _split_at_nodes(curve.indices, curve.closed, is_node)]
     # the samples beside a node that are fitted as the node: a segment left with none between its
     # nodes is one that _joined_runs may join
-    runs = [(ci, curve, samples[np.concatenate(_sample_groups(net.points[samples]))], loop)
+    runs = [(ci, curve, samples[_sample_groups(net.points[samples]) >= 0], loop)
             for ci, curve, samples, loop in runs]
     runs = _joined_runs(runs, net.points, spacing)
     ends = np.zeros(len(net.points), dtype=bool)
@@ -131,9 +131,10 @@ def resample(net: CurveNetwork, spacing: float) -> Resampling:
     # The splines first (their cost does not depend on the spacing): the size guard needs their
     # arc length, which an outlying sample can make far longer than the samples' polyline.
     merged = [_merged_samples(net.points[samples]) for _, _, samples, _ in runs]
-    splines = [_segment_spline(A @ net.points[samples], loop) for (_, _, samples, loop), A in zip(runs, merged)]
+    splines = [_segment_spline(_fitted(A, net.points[samples]), loop)
+               for (_, _, samples, loop), A in zip(runs, merged)]
     for (ci, _, samples, _), spline, A in zip(runs, splines, merged):
-        _check_stretch(ci, samples[A.indices[A.indptr[:-1]]], spline)  # each fitted sample's first
+        _check_stretch(ci, samples[np.argmax(A > 0, axis=1)], spline)  # each fitted sample's first
     length = sum(s.arc[-1] for s in splines)
     if length / spacing > MAX_VERTICES / 8:
         raise SpacingError(
@@ -146,7 +147,7 @@ def resample(net: CurveNetwork, spacing: float) -> Resampling:
     segments = []
     for (ci, curve, samples, _), spline, A in zip(runs, splines, merged):
         # a segment whose two nodes were joined is a loop now, and gets a loop's intervals
-        W = np.asarray(_segment_resampling(spline, spacing, _is_loop(samples)) @ A)
+        W = _segment_resampling(spline, spacing, _is_loop(samples)) @ A
         inner = np.arange(count, count + len(W) - 2)
         count += len(inner)
         r, c = np.nonzero(W[1:-1])
@@ -223,25 +224,33 @@ class _Spline(NamedTuple):
     arc: np.ndarray
 
 
-def _sample_groups(X: np.ndarray) -> list[np.ndarray]:
-    """The samples ``X (k,3)`` of one segment that its splines are fitted to, as groups of
-    indices, in order. A group is a cluster of consecutive samples whose polyline is shorter
-    than :data:`SAMPLE_MERGE` times the shorter of the two steps beside it
-    (at an end of the segment: the one step beside it and the segment's median step): far
-    tighter than the sampling around it, unlike a run of evenly close samples. The clusters
-    are those of single linkage (the shortest steps joined first), the largest that pass. A
-    group that holds an end of the segment (a node) is that end alone, its other samples left
-    out, so that the node stays exact. Reversing the samples reverses the groups (ties in length
-    are broken by the steps' midpoints): the fit does not depend on the curve's direction."""
+def _sample_groups(X: np.ndarray) -> np.ndarray:
+    """``(k,)``: the group of each of the samples ``X (k,3)`` of one segment that its splines are
+    fitted to (0, 1, ... in order), -1 for a sample left out. A group is a cluster of
+    consecutive samples whose polyline is shorter than :data:`SAMPLE_MERGE` times the shorter
+    of the two steps beside it (at an end of the segment: the one step beside it and the
+    segment's median step): far tighter than the sampling around it, unlike a run of evenly
+    close samples. The clusters are those of single linkage (the shortest steps joined first),
+    the largest that pass. A group that holds an end of the segment (a node) is that end alone,
+    its other samples left out, so that the node stays exact. Reversing the samples reverses
+    the groups (ties in length are broken by the steps' midpoints): the fit does not depend on
+    the curve's direction."""
     k = len(X)
     step = np.linalg.norm(np.diff(X, axis=0), axis=1)
+    # a cluster is at least as long as the step that joins it, and its bound is at most the
+    # longest step: from the first step that long on (in the order below), none passes
+    reach = SAMPLE_MERGE * step.max(initial=0.0)
+    group = np.arange(k)  # the first sample of the largest cluster that passed, for each sample
+    if not step.min(initial=np.inf) < reach:  # evenly sampled: every sample its own group
+        return group
     arc = np.concatenate([[0.0], np.cumsum(step)])
     beside = np.concatenate([[np.inf], step, [np.inf]])  # beside[j]: the step that ends at sample j
     typical = np.median(step)
     first, last = np.arange(k), np.arange(k)  # each cluster's first and last sample, at its ends
-    group = np.arange(k)  # the first sample of the largest cluster that passed, for each sample
     mid = 0.5 * (X[1:] + X[:-1])
     for i in np.lexsort((mid[:, 2], mid[:, 1], mid[:, 0], step)):
+        if not step[i] < reach:
+            break
         a, b = first[i], last[i + 1]
         first[b], last[a] = a, b
         # a cluster at an end of the segment has one neighbour, and the segment's typical step
@@ -250,23 +259,35 @@ def _sample_groups(X: np.ndarray) -> list[np.ndarray]:
         bound = min(beside[a], beside[b + 1], typical if a == 0 or b == k - 1 else np.inf)
         if arc[b] - arc[a] < SAMPLE_MERGE * bound < np.inf:
             group[a:b + 1] = a
-    groups = np.split(np.arange(k), np.flatnonzero(np.diff(group)) + 1)
-    groups[0], groups[-1] = groups[0][:1], groups[-1][-1:]
-    return groups
+    label = np.concatenate([[0], np.cumsum(group[1:] != group[:-1])])
+    ends = label[[0, -1]]
+    label[(label == ends[0]) | (label == ends[1])] = -1  # an end's group is that end alone
+    label[[0, -1]] = ends
+    return label
 
 
-def _merged_samples(X: np.ndarray) -> sp.csr_matrix:
-    """``A (k',k)``: the samples ``X (k,3)`` of one segment as its splines are fitted to them
+def _merged_samples(X: np.ndarray) -> np.ndarray:
+    """``A (k',k)`` (dense, as the resampling weights it multiplies): the samples ``X (k,3)`` of one segment as its splines are fitted to them
     (``A @ X``, and ``A @ normals`` alike), each of :func:`_sample_groups` the mean of its
     samples. Rows sum to one, so the fit stays linear in the samples' values. A cubic spline
     through two samples far closer together than their neighbours turns the difference of their
     values into a slope that it carries over the neighbouring intervals: a sensor that pauses
     while it turns records samples a few hundredths of a spacing apart with normals degrees
     apart, and the normals' spline then swings by tens of degrees beside them."""
-    groups = _sample_groups(X)
-    rows = np.repeat(np.arange(len(groups)), [len(g) for g in groups])
-    vals = np.concatenate([np.full(len(g), 1.0 / len(g)) for g in groups])
-    return sp.csr_matrix((vals, (rows, np.concatenate(groups))), shape=(len(groups), len(X)))
+    label = _sample_groups(X)
+    kept = np.flatnonzero(label >= 0)
+    rows = label[kept]
+    A = np.zeros((label.max() + 1, len(X)))
+    A[rows, kept] = 1.0 / np.bincount(rows)[rows]
+    return A
+
+
+def _fitted(A: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """``A @ X (k',3)``: the samples ``X (k,3)`` as the splines are fitted to them
+    (:func:`_merged_samples`). A sparse product where a group has several samples (the
+    sum of a dense one may round otherwise), else the samples kept, as it would give them."""
+    rows, cols = np.nonzero(A)
+    return X[cols] if len(rows) == len(A) else sp.csr_matrix(A) @ X
 
 
 def _segment_spline(X: np.ndarray, loop: bool) -> _Spline:
@@ -276,12 +297,16 @@ def _segment_spline(X: np.ndarray, loop: bool) -> _Spline:
     if loop:
         Y[-1] = Y[0]  # the closing sample is the first one again
     basis = CubicSpline(t, Y, bc_type="periodic" if loop else "not-a-knot")
-    # A cubic spline is linear in its data: the curve's is the basis times the samples.
-    speed = PPoly(basis.c @ X, t).derivative()
-    # Arc length of the spline itself (not the chord lengths), on a fine grid.
+    # A cubic spline is linear in its data: the curve's is the basis times the samples, and its
+    # derivative on interval i is c2 + 2 c1 s + 3 c0 s^2 at s = x - t_i (summed as PPoly sums it,
+    # without its search for each point's interval: the fine grid's are known).
+    c = basis.c @ X
     steps = np.arange(_ARC_SUBSTEPS) / _ARC_SUBSTEPS
     fine = np.append((t[:-1, None] + np.diff(t)[:, None] * steps).ravel(), t[-1])
-    v = np.linalg.norm(speed(fine), axis=1)
+    interval = np.append(np.repeat(np.arange(len(t) - 1), _ARC_SUBSTEPS), len(t) - 2)
+    s = (fine - t[interval])[:, None]
+    # Arc length of the spline itself (not the chord lengths), on the fine grid.
+    v = np.linalg.norm(c[2][interval] + (2.0 * c[1])[interval] * s + (3.0 * c[0])[interval] * (s * s), axis=1)
     arc = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(fine))])
     return _Spline(t, basis, fine, arc)
 

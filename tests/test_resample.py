@@ -364,17 +364,21 @@ def test_merged_samples_keep_the_ends_and_leave_even_runs():
     """``_merged_samples``: a cluster far tighter than the steps beside it is one row, the mean; a
     cluster at an end (a node) is that end alone; a run of evenly close samples, however close,
     is left as it is; rows sum to one; reversing the samples reverses the groups."""
-    from curvejax.resample import _merged_samples
+    from curvejax.resample import _fitted, _merged_samples
 
     x = np.concatenate([[0.0, 0.001], [0.5, 0.501, 0.502], 1.0 + 0.015 * np.arange(20), [1.6, 1.6005]])
     X = np.stack([x, 0 * x, 0 * x], 1)
-    A = _merged_samples(X).toarray()
+    A = _merged_samples(X)
     np.testing.assert_allclose(A.sum(1), 1.0)
     assert A.shape == (23, len(x))
     assert A[0, 0] == 1.0 and A[-1, -1] == 1.0  # the end nodes exact, their close neighbours dropped
     np.testing.assert_allclose((A @ X)[1, 0], 0.501)  # the three around 0.5: their mean
     np.testing.assert_array_equal((A @ X)[2:-1, 0], x[5:25])  # the even run: every sample
-    np.testing.assert_array_equal(_merged_samples(X[::-1]).toarray(), A[::-1, ::-1])
+    np.testing.assert_array_equal(_merged_samples(X[::-1]), A[::-1, ::-1])
+    np.testing.assert_allclose(_fitted(A, X), A @ X, rtol=0, atol=1e-15)
+    even = X[5:25]  # evenly sampled: every sample its own group, fitted as it is
+    np.testing.assert_array_equal(_merged_samples(even), np.eye(len(even)))
+    np.testing.assert_array_equal(_fitted(_merged_samples(even), even), even)
 
 
 def test_lilium_curve_normals_follow_its_samples(lilium):
