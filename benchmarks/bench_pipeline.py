@@ -11,7 +11,9 @@ round, ``refine.py``) and with ``laplacian="planar"`` (one factorisation); a re-
 jit-compiled ``fn`` of ``normals_to_vertices``, warm); one gradient of a scalar of ``fn``; the
 ``cg`` path's iterations and time against ``direct``; and the process's peak memory. Each
 timing is the median of ``--runs`` rounds, each running ours, planar, the paper's, igl, and ``BURST``
-re-solves and gradients back to back (their median) in turn.
+re-solves and gradients back to back (their median) in turn; each ratio is paired, the median
+over the rounds of the ratio within a round (the ratio and gradient columns give its range too),
+so that the machine's drift between rounds moves its two times alike.
 
 Writes DIR/bench_pipeline.json, DIR/bench_pipeline.md and DIR/bench_scaling.png (time against
 vertices, log-log). Without ``--out``, a full run updates the committed results
@@ -102,15 +104,20 @@ def bench_one(shape: str, target: int, runs: int) -> dict:
         for k, f in jobs.items():
             times[k].append(_median_time(f, BURST if k in ("resolve", "gradient") else 1)[0])
     med = {k: statistics.median(v) for k, v in times.items()}
-    total, planar, paper, igl_time, resolve, gradient = (med[k] for k in jobs)
+
+    def paired(a, b):  # the median over rounds of the ratio within a round, and its range
+        r = [x / y for x, y in zip(times[a], times[b])]
+        return statistics.median(r), (min(r), max(r))
+
     stages = {k: statistics.median(x.timings[k] for x in surfaces) for k in surfaces[0].timings}
     row = dict(shape=shape, spacing=h, n_vertices=len(s.vertices), n_constrained=len(b),
-               total=total, igl_harmonic=igl_time, ratio=total / igl_time,
-               planar_total=planar, planar_ratio=planar / igl_time,
-               paper_total=paper, paper_ratio=paper / igl_time,
-               resolve=resolve, resolve_ratio=resolve / igl_time,
-               gradient=gradient, gradient_per_resolve=gradient / resolve,
+               total=med["total"], igl_harmonic=med["igl"], planar_total=med["planar"],
+               paper_total=med["paper"], resolve=med["resolve"], gradient=med["gradient"],
                stages=stages)
+    for key, (a, base) in dict(ratio=("total", "igl"), planar_ratio=("planar", "igl"),
+                               paper_ratio=("paper", "igl"), resolve_ratio=("resolve", "igl"),
+                               gradient_per_resolve=("gradient", "resolve")).items():
+        row[key], row[f"{key}_range"] = paired(a, base)
     if len(s.vertices) <= CG_MAX_VERTICES:
         row.update(_cg_against_direct(net, runs))
     row["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
@@ -146,8 +153,8 @@ def markdown(rows) -> str:
     for r in rows:
         lines.append(
             f"| {r['shape']} | {r['n_vertices']} | {r['n_constrained']} | {r['total']:.3f} "
-            f"| {r['igl_harmonic']:.3f} | {r['ratio']:.2f} | {r['paper_ratio']:.2f} | {r['planar_ratio']:.2f} "
-            f"| {r['resolve_ratio']:.3f} | {r['gradient_per_resolve']:.2f} | {_get(r, 'cg_fn')} "
+            f"| {r['igl_harmonic']:.3f} | {_ratio(r, 'ratio')} | {r['paper_ratio']:.2f} | {r['planar_ratio']:.2f} "
+            f"| {r['resolve_ratio']:.3f} | {_ratio(r, 'gradient_per_resolve')} | {_get(r, 'cg_fn')} "
             f"| {_get(r, 'direct_fn')} | {r.get('cg_iterations', '-')} ({r.get('cg_warm_iterations', '-')}) "
             f"| {r['peak_rss_mb']:.0f} |")
     stages = sorted({k for r in rows for k in r["stages"]}, key=list(rows[0]["stages"]).index)
@@ -157,6 +164,12 @@ def markdown(rows) -> str:
         lines.append(f"| {r['shape']} | {r['n_vertices']} | "
                      + " | ".join(f"{r['stages'].get(k, 0):.3f}" for k in stages) + " |")
     return "\n".join(lines) + "\n"
+
+
+def _ratio(row, key):
+    """A paired ratio and, where the run has it, its range over the rounds."""
+    lo, hi = row.get(f"{key}_range", (None, None))
+    return f"{row[key]:.2f}" + (f" ({lo:.2f}-{hi:.2f})" if lo is not None else "")
 
 
 def _get(row, key):
