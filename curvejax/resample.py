@@ -267,13 +267,14 @@ def _sample_groups(X: np.ndarray) -> np.ndarray:
 
 
 def _merged_samples(X: np.ndarray) -> np.ndarray:
-    """``A (k',k)`` (dense, as the resampling weights it multiplies): the samples ``X (k,3)`` of one segment as its splines are fitted to them
-    (``A @ X``, and ``A @ normals`` alike), each of :func:`_sample_groups` the mean of its
-    samples. Rows sum to one, so the fit stays linear in the samples' values. A cubic spline
-    through two samples far closer together than their neighbours turns the difference of their
-    values into a slope that it carries over the neighbouring intervals: a sensor that pauses
-    while it turns records samples a few hundredths of a spacing apart with normals degrees
-    apart, and the normals' spline then swings by tens of degrees beside them."""
+    """``A (k',k)``, dense as the resampling weights it multiplies: the samples ``X (k,3)`` of one
+    segment as its splines are fitted to them (``A @ X``, and ``A @ normals`` alike), each of
+    :func:`_sample_groups` the mean of its samples. Rows sum to one, so the fit stays linear in the
+    samples' values. A cubic spline through two samples far closer together than their neighbours
+    turns the difference of their values into a slope that it carries over the neighbouring
+    intervals: a sensor that pauses while it turns records samples a few hundredths of a spacing
+    apart with normals degrees apart, and the normals' spline then swings by tens of degrees beside
+    them."""
     label = _sample_groups(X)
     kept = np.flatnonzero(label >= 0)
     rows = label[kept]
@@ -306,7 +307,8 @@ def _segment_spline(X: np.ndarray, loop: bool) -> _Spline:
     interval = np.append(np.repeat(np.arange(len(t) - 1), _ARC_SUBSTEPS), len(t) - 2)
     s = (fine - t[interval])[:, None]
     # Arc length of the spline itself (not the chord lengths), on the fine grid.
-    v = np.linalg.norm(c[2][interval] + (2.0 * c[1])[interval] * s + (3.0 * c[0])[interval] * (s * s), axis=1)
+    v = np.linalg.norm(c[2][interval] + (2.0 * c[1])[interval] * s + (3.0 * c[0])[interval] * (s * s),
+                       axis=1)
     arc = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(fine))])
     return _Spline(t, basis, fine, arc)
 
