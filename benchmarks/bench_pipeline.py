@@ -1,19 +1,22 @@
 """Time the pipeline per stage against libigl's biharmonic solve, from 2.5k to 160k vertices.
 
     python benchmarks/bench_pipeline.py [--quick] [--runs N] [--out DIR] [--sizes 2500 10000 ...]
+                                        [--shapes sphere torus] [--real spot bunny]
     curvejax bench [same options]
 
-For the sphere and torus networks at spacings giving about 2.5k, 10k, 40k and 160k vertices:
-the whole ``surface()`` (warm: compiled once beforehand) and its stages; on the same mesh and
-constraints, ``igl.harmonic(V, F, b, bc, k=2)`` in the same process, and the ratio of our total
-to it; the same for the paper's surface (``refine=0``: the default also tries a refinement
-round, ``refine.py``) and with ``laplacian="planar"`` (one factorisation); a re-solve for new normals (the
+For the sphere and torus networks at spacings giving about 2.5k, 10k, 40k and 160k vertices, and for
+real shapes at their default spacing (``--real``, :data:`REAL`; skipped with a line where their data
+or pymeshlab is missing, and in a ``--quick`` run), where the default takes several refinement
+rounds: the whole ``surface()`` (warm: compiled once beforehand) and its stages; on the same mesh
+and constraints, ``igl.harmonic(V, F, b, bc, k=2)`` in the same process, and the ratio of our total
+to it; the same for the paper's surface (``refine=0``: the default also tries a refinement round,
+``refine.py``) and with ``laplacian="planar"`` (one factorisation); a re-solve for new normals (the
 jit-compiled ``fn`` of ``normals_to_vertices``, warm); one gradient of a scalar of ``fn``; the
-``cg`` path's iterations and time against ``direct``; and the process's peak memory. Each
-timing is the median of ``--runs`` rounds, each running ours, planar, the paper's, igl, and ``BURST``
-re-solves and gradients back to back (their median) in turn; each ratio is paired, the median
-over the rounds of the ratio within a round (the ratio and gradient columns give its range too),
-so that the machine's drift between rounds moves its two times alike.
+``cg`` path's iterations and time against ``direct`` (the analytic networks only); and the process's
+peak memory. Each timing is the median of ``--runs`` rounds, each running ours, planar, the paper's,
+igl, and ``BURST`` re-solves and gradients back to back (their median) in turn; each ratio is
+paired, the median over the rounds of the ratio within a round (the ratio and gradient columns give
+its range too), so that the machine's drift between rounds moves its two times alike.
 
 Writes DIR/bench_pipeline.json, DIR/bench_pipeline.md and DIR/bench_scaling.png (time against
 vertices, log-log). Without ``--out``, a full run updates the committed results
@@ -28,6 +31,7 @@ import resource
 import statistics
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import igl
@@ -39,6 +43,7 @@ from tqdm import tqdm
 import curvejax
 from curvejax import examples
 from curvejax.cli import OneLineParser
+from curvejax.errors import CurvejaxError
 from curvejax.model import Problem, build_model, discretize, vertices_from_normals
 from curvejax.refine import MetricSolves
 
@@ -56,6 +61,11 @@ SHAPES = {
 }
 
 
+#: Real shapes timed at their default spacing (``examples.real_shape``): their default takes
+#: several refinement rounds, which the analytic networks above do not (one on the sphere, none
+#: on the torus).
+REAL = ("spot", "bunny")
+
 #: how many re-solves (and gradients) run back to back in each round
 BURST = 5
 #: the cg path is timed up to this size only: on this CPU it takes minutes beyond.
@@ -72,10 +82,17 @@ def _median_time(f, runs):
     return statistics.median(times), out
 
 
-def bench_one(shape: str, target: int, runs: int) -> dict:
-    make, h_ref, n_ref = SHAPES[shape]
-    h = h_ref * np.sqrt(n_ref / target)
-    net = make(h)
+def network(shape: str, target: int | None):
+    """The network to time: one of :data:`SHAPES` at the spacing that gives about ``target``
+    vertices, or a real shape (``examples.real_shape``; ``target`` None) at its default."""
+    if shape in SHAPES:
+        make, h_ref, n_ref = SHAPES[shape]
+        return make(h_ref * np.sqrt(n_ref / target))
+    return examples.real_shape(shape)[0]
+
+
+def bench_one(shape: str, target: int | None, runs: int) -> dict:
+    net = network(shape, target)
     s = curvejax.surface(net)  # compile for this size
     curvejax.surface(net, laplacian="planar")
     b = np.asarray(s.constrained)
@@ -110,7 +127,8 @@ def bench_one(shape: str, target: int, runs: int) -> dict:
         return statistics.median(r), (min(r), max(r))
 
     stages = {k: statistics.median(x.timings[k] for x in surfaces) for k in surfaces[0].timings}
-    row = dict(shape=shape, spacing=h, n_vertices=len(s.vertices), n_constrained=len(b),
+    row = dict(shape=shape, spacing=s.spacing, n_vertices=len(s.vertices), n_constrained=len(b),
+               refinement_rounds=int(sum(s.rounds)),
                total=med["total"], igl_harmonic=med["igl"], planar_total=med["planar"],
                paper_total=med["paper"], resolve=med["resolve"], gradient=med["gradient"],
                stages=stages)
@@ -118,7 +136,7 @@ def bench_one(shape: str, target: int, runs: int) -> dict:
                                paper_ratio=("paper", "igl"), resolve_ratio=("resolve", "igl"),
                                gradient_per_resolve=("gradient", "resolve")).items():
         row[key], row[f"{key}_range"] = paired(a, base)
-    if len(s.vertices) <= CG_MAX_VERTICES:
+    if shape in SHAPES and len(s.vertices) <= CG_MAX_VERTICES:
         row.update(_cg_against_direct(net, runs))
     row["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     return row
@@ -146,13 +164,14 @@ def _cg_against_direct(net, runs) -> dict:
 
 
 def markdown(rows) -> str:
-    head = ("| shape | vertices | constrained | total (s) | igl.harmonic (s) | ratio | paper ratio "
-            "| planar ratio | re-solve / igl | gradient / re-solve | cg fn (s) | direct fn (s) "
-            "| cg iters (warm) | peak RSS (MB) |\n|" + "---|" * 14)
+    head = ("| shape | vertices | constrained | refinement rounds | total (s) | igl.harmonic (s) | ratio "
+            "| paper ratio | planar ratio | re-solve / igl | gradient / re-solve | cg fn (s) "
+            "| direct fn (s) | cg iters (warm) | peak RSS (MB) |\n|" + "---|" * 15)
     lines = [head]
     for r in rows:
         lines.append(
-            f"| {r['shape']} | {r['n_vertices']} | {r['n_constrained']} | {r['total']:.3f} "
+            f"| {r['shape']} | {r['n_vertices']} | {r['n_constrained']} | {r.get('refinement_rounds', '-')} "
+            f"| {r['total']:.3f} "
             f"| {r['igl_harmonic']:.3f} | {_ratio(r, 'ratio')} | {r['paper_ratio']:.2f} | {r['planar_ratio']:.2f} "
             f"| {r['resolve_ratio']:.3f} | {_ratio(r, 'gradient_per_resolve')} | {_get(r, 'cg_fn')} "
             f"| {_get(r, 'direct_fn')} | {r.get('cg_iterations', '-')} ({r.get('cg_warm_iterations', '-')}) "
@@ -213,7 +232,9 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="2.5k and 10k vertices, 3 runs")
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--sizes", type=int, nargs="+", default=[2500, 10000, 40000, 160000])
-    ap.add_argument("--shapes", nargs="+", default=list(SHAPES))
+    ap.add_argument("--shapes", nargs="+", default=list(SHAPES), choices=list(SHAPES))
+    ap.add_argument("--real", nargs="*", default=list(REAL), choices=examples.REAL_SHAPES,
+                    help="real shapes, each at its default spacing (none in a --quick run)")
     ap.add_argument("--out", type=Path, default=None,
                     help="output folder (default: benchmarks/results/ for a full run, out/quick/ for --quick)")
     a = ap.parse_args(argv)
@@ -222,6 +243,13 @@ def main(argv=None):
     sizes, runs = ([2500, 10000], 3) if a.quick else (a.sizes, a.runs)
     rows = [bench_one(shape, n, runs) for shape in a.shapes
             for n in tqdm(sizes, desc=f"bench {shape}")]
+    for name in [] if a.quick else tqdm(a.real, desc="bench real shapes"):
+        try:
+            with warnings.catch_warnings():  # folded patches: timed as they are
+                warnings.simplefilter("ignore", UserWarning)
+                rows.append(bench_one(name, None, runs))
+        except CurvejaxError as e:  # its data or pymeshlab missing
+            print(f"skipped {name}: {e}")
     info = dict(rows=rows, backend=jax.default_backend(), devices=[str(d) for d in jax.devices()],
                 growth_exponent={s: growth_exponent(rows, s) for s in a.shapes})
     (a.out / "bench_pipeline.json").write_text(json.dumps(info, indent=2) + "\n")

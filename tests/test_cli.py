@@ -175,12 +175,14 @@ def test_quick_runs_never_replace_committed_results(tmp_path, monkeypatch, capsy
     full run writes the committed results; the benchmark's picture follows --out; no n^nan."""
     monkeypatch.chdir(tmp_path)
     bench = _script_module("benchmarks", "bench_pipeline")
-    pictures = []
-    monkeypatch.setattr(bench, "bench_one", lambda shape, n, runs: {"shape": shape, "n_vertices": n})
+    pictures, timed = [], []
+    monkeypatch.setattr(bench, "bench_one",
+                        lambda shape, n, runs: timed.append((shape, n)) or {"shape": shape, "n_vertices": n})
     monkeypatch.setattr(bench, "markdown", lambda rows: "| table |\n")
     monkeypatch.setattr(bench, "plot", lambda rows, path: pictures.append(path))
     monkeypatch.setattr(bench, "RESULTS", tmp_path / "committed")
     bench.main(["--quick"])
+    assert timed == [(s, n) for s in bench.SHAPES for n in (2500, 10000)]  # no real shape
     quick = tmp_path / "out" / "quick"
     assert sorted(p.name for p in quick.iterdir()) == ["bench_pipeline.json", "bench_pipeline.md"]
     assert pictures == [bench.QUICK_OUT / "bench_scaling.png"]
@@ -189,7 +191,9 @@ def test_quick_runs_never_replace_committed_results(tmp_path, monkeypatch, capsy
     bench.main(["--quick", "--out", "elsewhere"])
     assert pictures[-1] == tmp_path.joinpath("elsewhere", "bench_scaling.png").relative_to(tmp_path)
     assert (tmp_path / "elsewhere" / "bench_pipeline.md").is_file()
-    bench.main(["--sizes", "2500"])  # a full run: the committed folders
+    timed.clear()
+    bench.main(["--sizes", "2500"])  # a full run: the committed folders, the real shapes too
+    assert timed == [(s, 2500) for s in bench.SHAPES] + [(s, None) for s in bench.REAL]
     assert (tmp_path / "committed" / "bench_pipeline.md").is_file()
     assert pictures[-1] == bench.PAPER_FIGS / "bench_scaling.png"
 
