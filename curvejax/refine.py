@@ -156,15 +156,17 @@ def largest_move(V: np.ndarray, X: np.ndarray, size: float) -> float:
 
 class MetricSolves:
     """``(L_s values (nnz,), M (n,), b (u,d)) -> (L_s M^-1 L_s)_ff^-1 b`` on the host, ``f`` the
-    vertices after the first ``c``: a factor per matrix, the last few kept. The factors are
-    made for many solves (``solvers.direct``: faster back-substitution, and the analysis of
-    the paper's own final system, which has their pattern, serves them: a new matrix costs a
-    numeric factorisation only)."""
+    vertices after the first ``c``: a factor per matrix, the last ``keep`` kept, at least
+    :attr:`KEEP` and one per round the map takes (``rounds``), so that a gradient's transposed
+    solves, which come back through the rounds in reverse, find every round's factor. The
+    factors are made for many solves (``solvers.direct``: faster back-substitution, and the
+    analysis of the paper's own final system, which has their pattern, serves them: a new
+    matrix costs a numeric factorisation only)."""
 
     KEEP = 4
 
-    def __init__(self, pattern, c: int):
-        self.pattern, self.c = pattern, c
+    def __init__(self, pattern, c: int, rounds: int = 0):
+        self.pattern, self.c, self.keep = pattern, c, max(self.KEEP, rounds)
         self._factors: OrderedDict = OrderedDict()
 
     def factor(self, values: np.ndarray, M: np.ndarray):
@@ -177,7 +179,7 @@ class MetricSolves:
             return self._factors[key]
         Q = biharmonic_matrix(self.pattern.csr(values), M)
         factor = self._factors[key] = min_quad_with_fixed(Q, self.c, Direct(), many_solves=True).system.factor
-        if len(self._factors) > self.KEEP:
+        if len(self._factors) > self.keep:
             self._factors.popitem(last=False)
         return factor
 
@@ -222,12 +224,12 @@ class Rounds:
         if counts.max(initial=0) < 1:
             raise ValueError(f"Rounds needs at least one round, got {counts.tolist()}")
         c, fitted = len(X_c), fitted_vertices(fits, pattern.n)
-        share = tangential_shares(fitted)
+        share, rounds = tangential_shares(fitted), int(counts.max())
         return cls(jnp.asarray(F), jnp.asarray(pattern.slot),
                    jnp.asarray(np.stack([pattern.rows, pattern.cols], 1)),
                    jnp.asarray(pattern.open_boundary()), jnp.asarray(X_c),
                    jnp.asarray(counts[pattern.components]), tuple(fits), jnp.asarray(share),
-                   MetricSolves(pattern, c), int(counts.max()), not fitted[c:].all(), bool(share.any()))
+                   MetricSolves(pattern, c, rounds), rounds, not fitted[c:].all(), bool(share.any()))
 
 
 def refined(r: Rounds, V: jax.Array, N_c: jax.Array, N: jax.Array, h: jax.Array):

@@ -256,3 +256,35 @@ def test_lilium_meshes_converge_as_the_spacing_halves(lilium):
     meshes = [curvejax.surface(lilium, spacing=h) for h in (0.05, 0.025, 0.0125)]
     d = [metrics.hausdorff(a.vertices, a.faces, b.vertices, b.faces) for a, b in zip(meshes, meshes[1:])]
     assert d[0] < 0.03 and d[1] < 0.5 * d[0]
+
+
+def test_a_gradient_through_the_rounds_factorises_each_round_once(monkeypatch):
+    """The rounds' host solves keep a factor for every round the map takes, however many (at
+    least ``MetricSolves.KEEP``): a value and gradient through ``KEEP + 2`` rounds factorises
+    ``KEEP + 2`` matrices, its transposed solves, which come back through the rounds in
+    reverse, none again (with the last ``KEEP`` alone kept, the first two rounds' factors were
+    made twice)."""
+    import jax
+    import jax.numpy as jnp
+    from dataclasses import replace
+
+    import curvejax.solvers
+    from curvejax.model import Problem, build_model, discretize, vertices_from_normals
+    from curvejax.options import Options
+    from curvejax.refine import MetricSolves, Rounds
+
+    net = examples.sphere(spacing=0.2)
+    problem = Problem.of(discretize(net))
+    model, _ = build_model(problem, Options(), many_solves=True)
+    rounds = MetricSolves.KEEP + 2
+    model = replace(model, rounds=Rounds.of(problem.F, problem.pattern, problem.X_c, [rounds]))
+    assert model.rounds.solves.keep == rounds
+    made = []
+    factorise = curvejax.solvers.min_quad_with_fixed
+    monkeypatch.setattr(curvejax.solvers, "min_quad_with_fixed",
+                        lambda *a, **k: made.append(1) or factorise(*a, **k))
+    n0 = jnp.asarray(net.normals)
+    value, g = jax.value_and_grad(lambda n: jnp.sum(vertices_from_normals(model, n) ** 2))(n0)
+    assert len(made) == rounds and np.isfinite(np.asarray(g)).all() and float(jnp.abs(g).max()) > 0
+    jax.grad(lambda n: jnp.sum(vertices_from_normals(model, n) ** 2))(n0)  # the same normals
+    assert len(made) == rounds  # every factor found again
