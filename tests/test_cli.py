@@ -202,3 +202,30 @@ def test_quick_runs_never_replace_committed_results(tmp_path, monkeypatch, capsy
     assert experiment.arguments("doc", argv=[]).out == experiment.PAPER_FIGS
     assert experiment.PAPER_FIGS == Path(__file__).resolve().parents[1] / "paper_figs"
     assert experiment.arguments("doc", argv=["--quick", "--out", "mine"]).out == Path("mine")
+
+
+def test_bench_skips_a_real_shape_whose_data_is_missing(tmp_path, monkeypatch, capsys):
+    """A real shape whose data is missing is skipped with a line that says why, and the rest of
+    the run is timed and written."""
+    monkeypatch.chdir(tmp_path)
+    bench = _script_module("benchmarks", "bench_pipeline")
+    real_shape = bench.examples.real_shape
+    monkeypatch.setattr(bench.examples, "real_shape",
+                        lambda name, data=None: real_shape(name, tmp_path / "absent"))
+    timed = []
+
+    def bench_one(shape, n, runs):
+        if n is None:  # a real shape: its network, from the absent data
+            bench.network(shape, n)
+        timed.append(shape)
+        return {"shape": shape, "n_vertices": n}
+
+    monkeypatch.setattr(bench, "bench_one", bench_one)
+    monkeypatch.setattr(bench, "markdown", lambda rows: "| table |\n")
+    monkeypatch.setattr(bench, "plot", lambda rows, path: None)
+    bench.main(["--sizes", "2500", "--shapes", "sphere", "--real", "spot", "--out", "out"])
+    printed = capsys.readouterr().out
+    assert f"skipped spot: the data folder {tmp_path / 'absent'} is missing" in printed
+    assert timed == ["sphere"]
+    rows = json.loads((tmp_path / "out" / "bench_pipeline.json").read_text())["rows"]
+    assert rows == [{"shape": "sphere", "n_vertices": 2500}]
