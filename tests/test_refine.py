@@ -260,7 +260,7 @@ def test_lilium_meshes_converge_as_the_spacing_halves(lilium):
 
 def test_a_gradient_through_the_rounds_factorises_each_round_once(monkeypatch):
     """The rounds' host solves keep a factor for every round the map takes, however many (at
-    least ``MetricSolves.KEEP``): a value and gradient through ``KEEP + 2`` rounds factorises
+    least ``MetricSolves.KEEP``): a gradient through ``KEEP + 2`` rounds factorises
     ``KEEP + 2`` matrices, its transposed solves, which come back through the rounds in
     reverse, none again (with the last ``KEEP`` alone kept, the first two rounds' factors were
     made twice)."""
@@ -284,7 +284,7 @@ def test_a_gradient_through_the_rounds_factorises_each_round_once(monkeypatch):
     monkeypatch.setattr(curvejax.solvers, "min_quad_with_fixed",
                         lambda *a, **k: made.append(1) or factorise(*a, **k))
     n0 = jnp.asarray(net.normals)
-    value, g = jax.value_and_grad(lambda n: jnp.sum(vertices_from_normals(model, n) ** 2))(n0)
+    g = jax.grad(lambda n: jnp.sum(vertices_from_normals(model, n) ** 2))(n0)
     assert len(made) == rounds and np.isfinite(np.asarray(g)).all() and float(jnp.abs(g).max()) > 0
     jax.grad(lambda n: jnp.sum(vertices_from_normals(model, n) ** 2))(n0)  # the same normals
     assert len(made) == rounds  # every factor found again
