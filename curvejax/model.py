@@ -506,10 +506,7 @@ def refine_on_host(problem: Problem, normals_in, options: Options, rounds: int, 
         if not going:
             break
         t = time.perf_counter()
-        model, _ = build_model(problem, options, many_solves=True, initial=V, fits=fits)
-        X, N_round, _, h_round, _ = evaluate(model, normals_in, {}, problem)
-        del model
-        X, across = round_update(V, X, problem.F, share)
+        X, across, N_round, h_round = host_round(problem, normals_in, options, V, fits, share)
         for k in list(going):
             p = parts[k]
             moves[k].append(largest_move(V[p], across[p], sizes[k]))
@@ -522,6 +519,21 @@ def refine_on_host(problem: Problem, normals_in, options: Options, rounds: int, 
                 going.remove(k)
         timings["refine"] = timings.get("refine", 0.0) + time.perf_counter() - t
     return V, N_star, h, tuple(map(tuple, moves)), tuple(counts)
+
+
+def host_round(problem: Problem, normals_in, options: Options, V: np.ndarray,
+               fits: tuple[PatchFits, ...], share) -> tuple[np.ndarray, ...]:
+    """One refinement round on the host from the surface ``V (n,3)`` (``refine.py``): a model
+    built on ``V``, its ``N*`` fitted on the patches of ``fits`` (:func:`round_fits`), run on
+    the input normals ``normals_in (P,3)``, and the update kept (``refine.round_update``, with
+    ``share`` of its tangential part, ``refine.tangential_shares``): ``(update (n,3), across
+    (n,3), N* (n,3), h (n,))``, ``across`` the update's normal part, whose largest move is the
+    round's step."""
+    model, _ = build_model(problem, options, many_solves=True, initial=V, fits=fits)
+    X, N_round, _, h_round, _ = evaluate(model, normals_in, {}, problem)
+    del model  # its factors, before the next round makes its own
+    X, across = round_update(V, X, problem.F, share)
+    return X, across, N_round, h_round
 
 
 def round_fits(problem: Problem, normals_in) -> tuple[PatchFits, ...]:
