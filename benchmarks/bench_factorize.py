@@ -8,7 +8,10 @@ curvejax's settings: the classic factorisation, and the two-level one that ``man
 picks) and SciPy's SuperLU, next to libigl's whole ``harmonic(k=2)`` on the same mesh; for the
 second matrix (weights from ``V*``, same pattern) a PARDISO factor sharing the first's analysis,
 classic and two-level (what a refinement round pays for its matrix, ``refine.py``), against
-conjugate gradients preconditioned by the first matrix's factor.
+conjugate gradients preconditioned by the first matrix's factor; and what a round of the
+differentiable map pays for that factor from new cotangent values (``refine.MetricSolves``):
+assembled by SciPy's product and blocks, or summed from ``propagate.FreeBlockPlan`` (``plan``:
+making it, once per map).
 The medians of ``--runs`` runs go to DIR/bench_factorize.md (default benchmarks/results/).
 This is the measurement behind ``solvers/direct.py``'s choice of factoriser.
 """
@@ -21,6 +24,7 @@ from pathlib import Path
 
 import igl
 import numpy as np
+import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
 import curvejax
@@ -28,7 +32,7 @@ from curvejax import examples
 from curvejax.cli import OneLineParser
 from curvejax.operators import laplacian_and_areas
 from curvejax.model import Problem
-from curvejax.propagate import biharmonic_matrix
+from curvejax.propagate import FreeBlockPlan, biharmonic_matrix
 from curvejax.solvers import direct, fixed_blocks
 
 
@@ -81,6 +85,19 @@ def bench(h: float, runs: int) -> dict:
                                                 runs)
         second = direct.CholeskyFactor(A2, many_solves=True)
         row["second: many solve3"], _ = _median(lambda: second.solve(b2), runs)
+        # What a round of the differentiable map pays for its factor from new cotangent values:
+        # SciPy's whole product, its free block and its upper triangle, against the sums of
+        # FreeBlockPlan (made once per map: "plan"), each with its two-level factor.
+        L2, M2 = _operators(problem, V_star[problem.F])
+        pattern = problem.pattern
+        values = sp.csr_matrix(L2)[pattern.rows, pattern.cols].A1
+        scipy_round = lambda: direct.CholeskyFactor(  # noqa: E731
+            fixed_blocks(biharmonic_matrix(pattern.csr(values), M2), c)[0], many_solves=True) and None
+        row["round: SciPy + factor"], _ = _median(scipy_round, runs)
+        row["plan"], plan = _median(lambda: FreeBlockPlan.of(pattern, c), runs)
+        plan_round = lambda: direct.CholeskyFactor(plan.upper(values, M2), many_solves=True,  # noqa: E731
+                                                   upper=True) and None
+        row["round: plan + factor"], _ = _median(plan_round, runs)
         del first_many, second
     steps = []
     P = sla.LinearOperator(A2.shape, matvec=first.solve)

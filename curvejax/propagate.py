@@ -38,6 +38,50 @@ def biharmonic_matrix(L: sp.spmatrix, M: np.ndarray, power: int = 2) -> sp.csr_m
     return sorted_symmetric(Q)
 
 
+class FreeBlockPlan:
+    """The upper triangle of ``Q_ff`` (diagonal included, canonical CSR), ``Q = L_s M^-1 L_s``
+    as :func:`biharmonic_matrix` makes it, for new values of ``L_s`` on one pattern: the
+    products of ``Q_ij = sum_k L_ki L_kj / M_k`` (``L_s`` symmetric) with ``i <= j`` both free,
+    listed once per pattern (:meth:`of`), then summed for each new ``L_s`` and ``M``
+    (:meth:`upper`). A refinement round's factor needs this block alone (its right-hand sides
+    are made in JAX), and SciPy's product makes the whole of ``Q`` and then its blocks on every
+    call. ``a, b (p,)``: the two entries of ``L_s`` of each product, ``k (p,)`` its middle
+    vertex, ``target (p,)`` its entry of the upper triangle, whose pattern is ``indptr (u+1,)``
+    and ``indices``, ``u = n - c`` free vertices."""
+
+    def __init__(self, a, b, k, target, indptr, indices):
+        self.a, self.b, self.k, self.target = a, b, k, target
+        self.indptr, self.indices = indptr, indices
+
+    @classmethod
+    def of(cls, pattern, c: int) -> "FreeBlockPlan":
+        """The plan for the cotangent pattern ``pattern`` (``operators.LaplacianPattern``: rows
+        and columns of its entries, columns sorted within rows) with the first ``c`` vertices
+        constrained."""
+        rows, cols, n = pattern.rows, pattern.cols, pattern.n
+        free = np.flatnonzero(cols >= c)  # the entries L_ki with i free, row by row
+        k = rows[free]
+        per_row = np.bincount(k, minlength=n)
+        start = np.cumsum(per_row) - per_row
+        after = per_row[k] - (np.arange(len(free)) - start[k])  # entries from this one to the row's end
+        first = np.repeat(np.arange(len(free)), after)
+        second = first + np.arange(len(first)) - np.repeat(np.cumsum(after) - after, after)
+        a, b = free[first], free[second]
+        u = n - c
+        key, target = np.unique((cols[a] - c).astype(np.int64) * u + (cols[b] - c), return_inverse=True)
+        indptr = np.concatenate([[0], np.cumsum(np.bincount(key // u, minlength=u))])
+        return cls(a, b, rows[a], target, indptr, (key % u).astype(cols.dtype))
+
+    def upper(self, values: np.ndarray, M: np.ndarray) -> sp.csr_matrix:
+        """The upper triangle of ``Q_ff (u,u)`` for ``L_s``'s entries ``values (nnz,)`` and the
+        vertex areas ``M (n,)``."""
+        data = np.bincount(self.target, values[self.a] * values[self.b] / M[self.k],
+                           minlength=len(self.indices))
+        U = sp.csr_matrix((data, self.indices, self.indptr), shape=(len(self.indptr) - 1,) * 2)
+        U.has_canonical_format = True
+        return U
+
+
 @jax.jit
 def propagate(interpolant: SolvedProduct, X_c: jax.Array) -> jax.Array:
     """``X (n,d)``: the biharmonic interpolant of the constraint values ``X_c (c,d)``;

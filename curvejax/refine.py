@@ -161,24 +161,28 @@ class MetricSolves:
     solves, which come back through the rounds in reverse, find every round's factor. The
     factors are made for many solves (``solvers.direct``: faster back-substitution, and the
     analysis of the paper's own final system, which has their pattern, serves them: a new
-    matrix costs a numeric factorisation only)."""
+    matrix costs a numeric factorisation only), of the matrix's free block alone, summed from
+    a plan of its products made on the first call (``propagate.FreeBlockPlan``)."""
 
     KEEP = 4
 
     def __init__(self, pattern, c: int, rounds: int = 0):
         self.pattern, self.c, self.keep = pattern, c, max(self.KEEP, rounds)
         self._factors: OrderedDict = OrderedDict()
+        self._plan = None
 
     def factor(self, values: np.ndarray, M: np.ndarray):
-        from .propagate import biharmonic_matrix
-        from .solvers import Direct, min_quad_with_fixed
+        from .propagate import FreeBlockPlan
+        from .solvers.direct import CholeskyFactor
 
         key = hashlib.blake2b(values.tobytes() + M.tobytes(), digest_size=16).digest()
         if key in self._factors:
             self._factors.move_to_end(key)
             return self._factors[key]
-        Q = biharmonic_matrix(self.pattern.csr(values), M)
-        factor = self._factors[key] = min_quad_with_fixed(Q, self.c, Direct(), many_solves=True).system.factor
+        if self._plan is None:  # one plan for every round and call of the map
+            self._plan = FreeBlockPlan.of(self.pattern, self.c)
+        factor = CholeskyFactor(self._plan.upper(values, M), many_solves=True, upper=True)
+        self._factors[key] = factor
         if len(self._factors) > self.keep:
             self._factors.popitem(last=False)
         return factor

@@ -280,11 +280,39 @@ def test_a_gradient_through_the_rounds_factorises_each_round_once(monkeypatch):
     model = replace(model, rounds=Rounds.of(problem.F, problem.pattern, problem.X_c, [rounds]))
     assert model.rounds.solves.keep == rounds
     made = []
-    factorise = curvejax.solvers.min_quad_with_fixed
-    monkeypatch.setattr(curvejax.solvers, "min_quad_with_fixed",
+    factorise = curvejax.solvers.direct.CholeskyFactor
+    monkeypatch.setattr(curvejax.solvers.direct, "CholeskyFactor",
                         lambda *a, **k: made.append(1) or factorise(*a, **k))
     n0 = jnp.asarray(net.normals)
     g = jax.grad(lambda n: jnp.sum(vertices_from_normals(model, n) ** 2))(n0)
     assert len(made) == rounds and np.isfinite(np.asarray(g)).all() and float(jnp.abs(g).max()) > 0
     jax.grad(lambda n: jnp.sum(vertices_from_normals(model, n) ** 2))(n0)  # the same normals
     assert len(made) == rounds  # every factor found again
+
+
+@pytest.mark.parametrize("c", [0, 37])
+def test_the_free_block_plan_sums_what_scipy_multiplies(c):
+    """``propagate.FreeBlockPlan`` (the rounds' factors): the upper triangle of the free block
+    of ``L_s M^-1 L_s`` with SciPy's pattern, to rounding, on a bumpy sphere's cotangents and
+    areas, with none and 37 vertices constrained, for two metrics of one plan."""
+    import gpytoolbox as gp
+    import scipy.sparse as sp
+
+    from curvejax.operators import LaplacianPattern, laplacian_and_areas
+    from curvejax.propagate import FreeBlockPlan, biharmonic_matrix
+    from curvejax.solvers import fixed_blocks
+    from curvejax.solvers.direct import upper_triangle
+
+    V, F = gp.icosphere(3)
+    F = F.astype(np.int64)
+    pattern = LaplacianPattern.of(F, len(V))
+    plan = FreeBlockPlan.of(pattern, c)
+    for bump in (0.0, 0.1):
+        W = V * (1 + bump * np.sin(5 * V[:, :1]))
+        L, M = laplacian_and_areas(W[F], F, len(V), pattern)
+        want = upper_triangle(fixed_blocks(biharmonic_matrix(L, M), c)[0])
+        values = sp.csr_matrix(L)[pattern.rows, pattern.cols].A1
+        got = plan.upper(values, np.asarray(M))
+        np.testing.assert_array_equal(got.indptr, want.indptr)
+        np.testing.assert_array_equal(got.indices, want.indices)
+        np.testing.assert_allclose(got.data, want.data, rtol=0, atol=1e-13 * np.abs(want.data).max())

@@ -133,6 +133,21 @@ def test_factorizers_solve_to_rounding(biharmonic_block, factorizer):
     assert np.abs(biharmonic_block @ X - B).max() <= 1e-10 * np.abs(B).max()
 
 
+@pytest.mark.parametrize("factorizer", ["pardiso", "cholespy"])
+def test_a_factor_given_its_upper_triangle_is_the_whole_matrix_s(biharmonic_block, factorizer):
+    """``upper=True`` (the refinement rounds' factors, ``propagate.FreeBlockPlan``): the same
+    solves as the whole matrix's factor, and the whole matrix back for products."""
+    from curvejax.solvers import direct
+
+    if factorizer == "pardiso" and direct.pypardiso is None:
+        pytest.skip("pypardiso (MKL) is not available on this platform")
+    A = sp.csr_matrix(biharmonic_block)
+    f = direct.CholeskyFactor(direct.upper_triangle(A), factorizer, upper=True)
+    B = np.random.default_rng(6).standard_normal((A.shape[0], 3))
+    np.testing.assert_allclose(f.solve(B), direct.CholeskyFactor(A, factorizer).solve(B), rtol=0, atol=1e-12 * np.abs(f.solve(B)).max())
+    assert abs(f.A - A).max() <= 1e-14 * abs(A).max()  # A is symmetric to rounding
+
+
 def test_pardiso_factors_of_one_pattern_share_an_analysis(biharmonic_block):
     from curvejax.solvers import direct
 

@@ -197,19 +197,25 @@ class CholeskyFactor:
     ``many_solves``: whether it will back-substitute often enough to be worth a costlier
     analysis with faster solves (PARDISO's; see ``_FACTORISATION``). A PARDISO factor shares
     the analysis of any live factor with the same pattern and ``many_solves``.
+    ``upper``: ``A`` is given by its upper triangle, diagonal included, in canonical CSR (as
+    :func:`upper_triangle` makes it).
     Keep this object alive as long as traced code may use its handle: the registry holds it
     weakly, so that a factor is freed with the model that made it.
     """
 
-    def __init__(self, A: sp.spmatrix, factorizer: str | None = None, many_solves: bool = False):
+    def __init__(self, A: sp.spmatrix, factorizer: str | None = None, many_solves: bool = False,
+                 upper: bool = False):
         self.factorizer = factorizer or DEFAULT_FACTORIZER
         self.n = A.shape[0]
-        self.A = sp.csr_matrix(A)
+        if upper:  # A is its upper triangle already, as upper_triangle makes it
+            self._upper = sp.csr_matrix(A)
+        else:
+            self.A = sp.csr_matrix(A)
         if self.factorizer == "pardiso":
             if pypardiso is None:
                 raise OptionError("the pardiso factoriser needs pypardiso (MKL, x86-64 only); "
                                   "use factorizer='cholespy'")
-            upper = upper_triangle(A)
+            upper = self._upper if upper else upper_triangle(A)
             self._data = np.ascontiguousarray(upper.data, dtype=np.float64)
             self._slot = None
             for analysis in list(_ANALYSES):
@@ -225,7 +231,7 @@ class CholeskyFactor:
                 self._slot = analysis.factorize(self._data)
             self.analysis = analysis
         elif self.factorizer == "cholespy":
-            coo = sp.coo_matrix(A)
+            coo = sp.coo_matrix(self.A)
             self._solver = cholespy.CholeskySolverD(
                 self.n, coo.row.astype(np.int32), coo.col.astype(np.int32),
                 coo.data.astype(np.float64), cholespy.MatrixType.COO,
@@ -234,6 +240,13 @@ class CholeskyFactor:
             raise OptionError(f"unknown factorizer {factorizer!r}; choose one of {FACTORIZERS}")
         self.handle = next(_IDS)
         _FACTORS[self.handle] = self
+
+    @functools.cached_property
+    def A(self) -> sp.csr_matrix:
+        """The whole matrix, made from its upper triangle where that was given (``upper``):
+        a product needs it, PARDISO's factor does not."""
+        U = self._upper
+        return (U + sp.triu(U, 1).T).tocsr()
 
     def solve(self, B: np.ndarray) -> np.ndarray:
         """``A^-1 B`` for ``B (n,)`` or ``(n,k)``."""
