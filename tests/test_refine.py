@@ -316,3 +316,38 @@ def test_the_free_block_plan_sums_what_scipy_multiplies(c):
         np.testing.assert_array_equal(got.indptr, want.indptr)
         np.testing.assert_array_equal(got.indices, want.indices)
         np.testing.assert_allclose(got.data, want.data, rtol=0, atol=1e-13 * np.abs(want.data).max())
+
+
+def test_the_rounds_factors_from_the_plan_give_the_previous_versions_map():
+    """``MetricSolves`` sums its free block from ``propagate.FreeBlockPlan``; with the previous
+    version's assembly (SciPy's whole product, ``benchmarks/bench_rounds.scipy_factor``) the
+    map through two forced rounds gives the same vertices and gradient, to rounding."""
+    import runpy
+    from dataclasses import replace
+    from pathlib import Path
+
+    import jax
+    import jax.numpy as jnp
+
+    from curvejax.model import Problem, build_model, discretize, vertices_from_normals
+    from curvejax.options import Options
+    from curvejax.refine import MetricSolves, Rounds
+
+    bench = runpy.run_path(str(Path(__file__).resolve().parents[1] / "benchmarks" / "bench_rounds.py"))
+    net = examples.ellipsoid(spacing=0.15)
+    problem = Problem.of(discretize(net))
+    model, _ = build_model(problem, Options(), many_solves=True)
+    model = replace(model, rounds=Rounds.of(problem.F, problem.pattern, problem.X_c, [2]))
+    n0 = jnp.asarray(examples.perturb_normals(net, 5.0, seed=3).normals)
+    loss = lambda n: jnp.sum(vertices_from_normals(model, n)[:, 2] ** 2)  # noqa: E731
+    plan = (np.asarray(vertices_from_normals(model, n0)), np.asarray(jax.grad(loss)(n0)))
+    model.rounds.solves._factors.clear()
+    factor = MetricSolves.factor
+    try:
+        MetricSolves.factor = bench["scipy_factor"]
+        scipy = (np.asarray(vertices_from_normals(model, n0)), np.asarray(jax.grad(loss)(n0)))
+    finally:
+        MetricSolves.factor = factor
+    assert np.abs(plan[0] - np.asarray(model.V_star)).max() > 1e-3  # the rounds moved it
+    for a, b in zip(plan, scipy):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-11 * np.abs(b).max())
