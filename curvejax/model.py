@@ -44,12 +44,12 @@ from .geometry import normalize
 from .network import CurveNetwork
 from .operators import LaplacianPattern, cotangents, laplacian_and_areas, voronoi_areas
 from .options import HOST_BASELINES, Options
-from .propagate import biharmonic_matrix, propagate, propagate_normals
+from .propagate import FreeBlockPlan, biharmonic_matrix, planned_biharmonic_fixed, propagate, propagate_normals
 from .refine import (ROUND_CURVATURE, Rounds, largest_move, may_go_on, network_size, round_update,
                      refined, taken, tangential_shares)
 from .resample import Resampling, resample, round_up
-from .solvers import (SolvedProduct, min_quad_with_fixed, raised_as_solve_error, shared_analyses,
-                      solver_of)
+from .solvers import (Direct, SolvedProduct, min_quad_with_fixed, raised_as_solve_error,
+                      shared_analyses, solver_of)
 from .sparse import SparseMap
 from .tessellate import MIN_ANGLE, Tessellation, least_spacing, patches_area, tessellate
 
@@ -162,6 +162,13 @@ class Problem:
         """The sparsity of the Laplacian of ``F``, made once: every model built on this problem
         (the paper's and each refinement round's) shares it."""
         return LaplacianPattern.of(self.F, self.n)
+
+    @cached_property
+    def free_block_plan(self) -> FreeBlockPlan:
+        """The products of ``(L_s M^-1 L_s)_ff``'s upper triangle on :attr:`pattern`, made once:
+        every refinement round's factor, on the host and in the differentiable map, is summed
+        from it (``propagate.FreeBlockPlan``)."""
+        return FreeBlockPlan.of(self.pattern, len(self.X_c))
 
 
 def planar_corners(tess: Tessellation, X_c: np.ndarray) -> np.ndarray:
@@ -301,11 +308,17 @@ def build_model(problem: Problem, options: Options = Options(), many_solves: boo
     else:  # a refinement round (refine.py): the current surface stands for V*
         V_star = jnp.asarray(initial, dtype=jnp.float64)
 
+    # A refinement round with the default energy and constraints needs no more of
+    # L_s M^-1 L_s than its direct factor and fixed block: summed from the problem's plan, not
+    # SciPy's whole product (``propagate.FreeBlockPlan``)
+    planned = (initial is not None and isinstance(solver, Direct) and energy == "area"
+               and soft_weight is None)
     if options.laplacian == "initial":
         L2, M2 = laplacian_and_areas(np.asarray(V_star)[problem.F], problem.F, n, pattern)
-        Q2 = biharmonic_matrix(L2, M2)
+        Q2 = None if planned else biharmonic_matrix(L2, M2)
         clock("operators")
-        propagation2 = fixed(Q2, c, (L2, 1.0 / M2))
+        propagation2 = (planned_biharmonic_fixed(problem.free_block_plan, L2, M2, c, solver, many_solves)
+                        if planned else fixed(Q2, c, (L2, 1.0 / M2)))
         interpolant2 = propagation2.interpolant()
         clock("factorize")
     else:
@@ -322,10 +335,11 @@ def build_model(problem: Problem, options: Options = Options(), many_solves: boo
         area = np.bincount(components, np.asarray(A_star))[components[:c]]
         w = soft_weights(problem.X_c, problem.constraint_edges, k, soft_weight, area)
     if method == "ours":
-        Q, G, d = energy_matrices(L2, M2, energy, components, biharmonic=Q2)
         # with area weights the energy's matrix is the propagation matrix Q2, and with hard
         # constraints so is the final system
         same = propagation2 if energy == "area" and w is None else None
+        Q, G, d = ((None, sp.csr_matrix(L2), 1.0 / M2) if planned else
+                   energy_matrices(L2, M2, energy, components, biharmonic=Q2))
         factors = (L2, d)  # Q = L2 diag(d) L2
     else:
         # the baselines take the first (planar) weights, like V*, which "biharmonic" then is
@@ -555,4 +569,5 @@ def with_rounds(model: Model, problem: Problem, normals_in, options: Options, ro
                                 evaluate(model, normals_in, {}, problem), fits)[-1]
     if not any(counts):
         return model
-    return replace(model, rounds=Rounds.of(problem.F, problem.pattern, problem.X_c, counts, fits))
+    return replace(model, rounds=Rounds.of(problem.F, problem.pattern, problem.X_c, counts, fits,
+                                           problem.free_block_plan))

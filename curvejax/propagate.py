@@ -21,8 +21,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from .geometry import normalize
-from .operators import scale_rows, sorted_symmetric
-from .solvers import SolvedProduct
+from .operators import _unique_inverse, scale_rows, sorted_symmetric
+from .solvers import Direct, FixedQuadratic, SolvedProduct
 
 
 def biharmonic_matrix(L: sp.spmatrix, M: np.ndarray, power: int = 2) -> sp.csr_matrix:
@@ -68,7 +68,7 @@ class FreeBlockPlan:
         second = first + np.arange(len(first)) - np.repeat(np.cumsum(after) - after, after)
         a, b = free[first], free[second]
         u = n - c
-        key, target = np.unique((cols[a] - c).astype(np.int64) * u + (cols[b] - c), return_inverse=True)
+        key, target = _unique_inverse((cols[a] - c).astype(np.int64) * u + (cols[b] - c))
         indptr = np.concatenate([[0], np.cumsum(np.bincount(key // u, minlength=u))])
         return cls(a, b, rows[a], target, indptr, (key % u).astype(cols.dtype))
 
@@ -80,6 +80,19 @@ class FreeBlockPlan:
         U = sp.csr_matrix((data, self.indices, self.indptr), shape=(len(self.indptr) - 1,) * 2)
         U.has_canonical_format = True
         return U
+
+
+def planned_biharmonic_fixed(plan: FreeBlockPlan, L: sp.spmatrix, M: np.ndarray, c: int,
+                             solver: Direct, many_solves: bool = False) -> FixedQuadratic:
+    """``min_quad_with_fixed(biharmonic_matrix(L, M), c, solver, many_solves=many_solves)``
+    without SciPy's whole product: ``Q_ff``'s upper triangle summed from ``plan`` (made for
+    ``L``'s pattern and ``c``; ``L (n,n)`` symmetric CSR in that pattern's order, ``M (n,)``),
+    and ``Q_fc = L_f: M^-1 L_:c`` from two of ``L``'s row blocks. What a refinement round on
+    the host factorises (``model.build_model``)."""
+    L, M = sp.csr_matrix(L), np.asarray(M)
+    Q_fc = L[c:] @ scale_rows(L[:c].T.tocsr(), 1.0 / M)
+    system = solver.system(plan.upper(L.data, M), many_solves=many_solves, upper=True)
+    return FixedQuadratic(system, sp.csr_matrix(Q_fc), c)
 
 
 @jax.jit

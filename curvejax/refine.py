@@ -162,18 +162,19 @@ class MetricSolves:
     factors are made for many solves (``solvers.direct``: faster back-substitution, and the
     analysis of the paper's own final system, which has their pattern, serves them: a new
     matrix costs a numeric factorisation only), of the matrix's free block alone, summed from
-    a plan of its products made on the first call (``propagate.FreeBlockPlan``)."""
+    a plan of its products (``propagate.FreeBlockPlan``: ``plan``, or made on the first
+    call)."""
 
     KEEP = 4
 
-    def __init__(self, pattern, c: int, rounds: int = 0):
+    def __init__(self, pattern, c: int, rounds: int = 0, plan=None):
         self.pattern, self.c, self.keep = pattern, c, max(self.KEEP, rounds)
         self._factors: OrderedDict = OrderedDict()
-        self._plan = None
+        self._plan = plan  # made on the first factor where not given
 
     def factor(self, values: np.ndarray, M: np.ndarray):
         from .propagate import FreeBlockPlan
-        from .solvers.direct import CholeskyFactor
+        from .solvers import Direct
 
         key = hashlib.blake2b(values.tobytes() + M.tobytes(), digest_size=16).digest()
         if key in self._factors:
@@ -181,7 +182,7 @@ class MetricSolves:
             return self._factors[key]
         if self._plan is None:  # one plan for every round and call of the map
             self._plan = FreeBlockPlan.of(self.pattern, self.c)
-        factor = CholeskyFactor(self._plan.upper(values, M), many_solves=True, upper=True)
+        factor = Direct().system(self._plan.upper(values, M), many_solves=True, upper=True).factor
         self._factors[key] = factor
         if len(self._factors) > self.keep:
             self._factors.popitem(last=False)
@@ -221,9 +222,11 @@ class Rounds:
     tangential: bool = field(default=False, metadata=dict(static=True))
 
     @classmethod
-    def of(cls, F, pattern, X_c, counts, fits: tuple[PatchFits, ...] = ()) -> "Rounds":
+    def of(cls, F, pattern, X_c, counts, fits: tuple[PatchFits, ...] = (), plan=None) -> "Rounds":
         """``counts (K,)``: the rounds of each connected component (``pattern.components``'
-        labels), at least one of them one or more; ``fits`` as :func:`algebraic.patch_fits`."""
+        labels), at least one of them one or more; ``fits`` as :func:`algebraic.patch_fits`;
+        ``plan`` the ``propagate.FreeBlockPlan`` of ``pattern`` and ``len(X_c)`` where the
+        caller has it (``model.Problem.free_block_plan``; else the first factor makes one)."""
         counts = np.asarray(counts, np.int64)
         if counts.max(initial=0) < 1:
             raise ValueError(f"Rounds needs at least one round, got {counts.tolist()}")
@@ -233,7 +236,7 @@ class Rounds:
                    jnp.asarray(np.stack([pattern.rows, pattern.cols], 1)),
                    jnp.asarray(pattern.open_boundary()), jnp.asarray(X_c),
                    jnp.asarray(counts[pattern.components]), tuple(fits), jnp.asarray(share),
-                   MetricSolves(pattern, c, rounds), rounds, not fitted[c:].all(), bool(share.any()))
+                   MetricSolves(pattern, c, rounds, plan), rounds, not fitted[c:].all(), bool(share.any()))
 
 
 def refined(r: Rounds, V: jax.Array, N_c: jax.Array, N: jax.Array, h: jax.Array):

@@ -280,8 +280,8 @@ def test_a_gradient_through_the_rounds_factorises_each_round_once(monkeypatch):
     model = replace(model, rounds=Rounds.of(problem.F, problem.pattern, problem.X_c, [rounds]))
     assert model.rounds.solves.keep == rounds
     made = []
-    factorise = curvejax.solvers.direct.CholeskyFactor
-    monkeypatch.setattr(curvejax.solvers.direct, "CholeskyFactor",
+    factorise = curvejax.solvers.CholeskyFactor
+    monkeypatch.setattr(curvejax.solvers, "CholeskyFactor",
                         lambda *a, **k: made.append(1) or factorise(*a, **k))
     n0 = jnp.asarray(net.normals)
     g = jax.grad(lambda n: jnp.sum(vertices_from_normals(model, n) ** 2))(n0)
@@ -316,6 +316,29 @@ def test_the_free_block_plan_sums_what_scipy_multiplies(c):
         np.testing.assert_array_equal(got.indptr, want.indptr)
         np.testing.assert_array_equal(got.indices, want.indices)
         np.testing.assert_allclose(got.data, want.data, rtol=0, atol=1e-13 * np.abs(want.data).max())
+
+
+def test_a_host_rounds_planned_quadratic_is_scipys():
+    """``propagate.planned_biharmonic_fixed`` (a refinement round of ``surface()``): the fixed
+    block ``Q_fc`` and the solves of ``min_quad_with_fixed(biharmonic_matrix(L, M), c, ...)``
+    to rounding, on a bumpy sphere with 37 vertices constrained."""
+    import gpytoolbox as gp
+
+    from curvejax.operators import LaplacianPattern, laplacian_and_areas
+    from curvejax.propagate import FreeBlockPlan, biharmonic_matrix, planned_biharmonic_fixed
+    from curvejax.solvers import Direct, min_quad_with_fixed
+
+    V, F = gp.icosphere(3)
+    F, c = F.astype(np.int64), 37
+    V = V * (1 + 0.1 * np.sin(5 * V[:, :1]))
+    pattern = LaplacianPattern.of(F, len(V))
+    L, M = laplacian_and_areas(V[F], F, len(V), pattern)
+    got = planned_biharmonic_fixed(FreeBlockPlan.of(pattern, c), L, M, c, Direct(), many_solves=True)
+    want = min_quad_with_fixed(biharmonic_matrix(L, M), c, Direct(), many_solves=True)
+    assert got.k == want.k == c
+    assert abs(got.A_UK - want.A_UK).max() <= 1e-13 * abs(want.A_UK).max()
+    y = np.random.default_rng(2).standard_normal((c, 3))
+    np.testing.assert_allclose(got.solve(y), want.solve(y), rtol=0, atol=1e-11 * np.abs(want.solve(y)).max())
 
 
 def test_the_rounds_factors_from_the_plan_give_the_previous_versions_map():

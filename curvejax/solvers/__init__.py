@@ -95,11 +95,13 @@ class Direct(eqx.Module):
         if self.factorizer is not None and self.factorizer not in FACTORIZERS:
             raise OptionError(f"unknown factorizer {self.factorizer!r}; choose one of {FACTORIZERS}")
 
-    def system(self, A: sp.spmatrix, factors=None, many_solves: bool = False) -> DirectSystem:
-        """The factored system of the SPD ``A (u,u)`` (SciPy). ``many_solves``: whether the
+    def system(self, A: sp.spmatrix, factors=None, many_solves: bool = False,
+               upper: bool = False) -> DirectSystem:
+        """The factored system of the SPD ``A (u,u)`` (SciPy; ``upper``: its upper triangle,
+        diagonal included, as ``direct.upper_triangle`` makes it). ``many_solves``: whether the
         factor will serve many solves (``direct.CholeskyFactor``); ``factors`` (a CG
         preconditioner's) is not needed."""
-        factor = CholeskyFactor(_unknowns(A), self.factorizer, many_solves)
+        factor = CholeskyFactor(_unknowns(A), self.factorizer, many_solves, upper)
         return DirectSystem(jnp.asarray(factor.handle, dtype=jnp.int64), factor)
 
 
