@@ -43,9 +43,10 @@ class FreeBlockPlan:
     as :func:`biharmonic_matrix` makes it, for new values of ``L_s`` on one pattern: the
     products of ``Q_ij = sum_k L_ki L_kj / M_k`` (``L_s`` symmetric) with ``i <= j`` both free,
     listed once per pattern (:meth:`of`), then summed for each new ``L_s`` and ``M``
-    (:meth:`upper`). A refinement round's factor needs this block alone (its right-hand sides
-    are made in JAX), and SciPy's product makes the whole of ``Q`` and then its blocks on every
-    call. ``a, b (p,)``: the two entries of ``L_s`` of each product, ``k (p,)`` its middle
+    (:meth:`upper`). A refinement round's factor needs this block alone (the differentiable
+    map makes its right-hand sides in JAX; a round on the host takes ``Q_fc`` beside it,
+    :func:`planned_biharmonic_fixed`), where SciPy's product makes the whole of ``Q`` and then
+    its blocks on every call. ``a, b (p,)``: the two entries of ``L_s`` of each product, ``k (p,)`` its middle
     vertex, ``target (p,)`` its entry of the upper triangle, whose pattern is ``indptr (u+1,)``
     and ``indices``, ``u = n - c`` free vertices."""
 
