@@ -215,16 +215,16 @@ class CholeskyFactor:
             if pypardiso is None:
                 raise OptionError("the pardiso factoriser needs pypardiso (MKL, x86-64 only); "
                                   "use factorizer='cholespy'")
-            upper = self._upper if upper else upper_triangle(A)
-            self._data = np.ascontiguousarray(upper.data, dtype=np.float64)
+            triangle = self._upper if upper else upper_triangle(A)
+            self._data = np.ascontiguousarray(triangle.data, dtype=np.float64)
             self._slot = None
             for analysis in list(_ANALYSES):
-                if analysis.many_solves == many_solves and analysis.same_pattern(upper):
+                if analysis.many_solves == many_solves and analysis.same_pattern(triangle):
                     self._slot = analysis.factorize(self._data)
                     if self._slot is not None:
                         break
             if self._slot is None:
-                analysis = _PardisoAnalysis(upper, many_solves)
+                analysis = _PardisoAnalysis(triangle, many_solves)
                 _ANALYSES.add(analysis)
                 if _KEPT:
                     _KEPT[-1].append(analysis)
