@@ -13,19 +13,29 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 
-def linear_map(apply, transpose, x: jax.Array, rows: int) -> jax.Array:
+def linear_map(apply, transpose, x: jax.Array, rows) -> jax.Array:
     """``apply(x)`` for a linear ``apply: (q,d) -> (rows,d)``, transposed by ``transpose:
     (rows,d) -> (q,d)`` rather than by JAX. Forward and reverse mode and ``vmap`` all work.
+    ``rows`` may instead be the output's whole shape, where its trailing axes are not ``x``'s
+    (a map from the entries of a sparse matrix to its products, ``sparse.symmetric_product``).
 
     ``jax.lax.custom_linear_solve`` is JAX's one rule that takes a transpose from the caller; it
-    wants a square map, so both sides are padded with zero rows to ``max(q, rows)``. Its
-    "matrix" (the identity here) is only read for its own derivative, which is zero.
+    wants a square map, so both sides are padded with zero rows to ``max(q, rows)`` (and
+    flattened first where their trailing axes differ). Its "matrix" (the identity here) is only
+    read for its own derivative, which is zero.
     """
-    q = x.shape[0]
+    shape = (rows, *x.shape[1:]) if isinstance(rows, int) else tuple(rows)
+    if shape[1:] != x.shape[1:]:  # one axis on both sides: a flat map
+        q, p = x.size, int(np.prod(shape))
+        flat = linear_map(lambda v: apply(v.reshape(x.shape)).reshape(p),
+                          lambda w: transpose(w.reshape(shape)).reshape(q), x.reshape(q), p)
+        return flat.reshape(shape)
+    q, rows = x.shape[0], shape[0]
     size = max(q, rows)
-    pad = lambda v, k: v if k == size else jnp.pad(v, ((0, size - k), (0, 0)))  # noqa: E731
+    pad = lambda v, k: v if k == size else jnp.pad(v, ((0, size - k),) + ((0, 0),) * (v.ndim - 1))  # noqa: E731
     y = jax.lax.custom_linear_solve(lambda v: v, pad(x, q), lambda _, b: pad(apply(b[:q]), rows),
                                     transpose_solve=lambda _, c: pad(transpose(c[:rows]), q))
     return y[:rows]

@@ -36,8 +36,6 @@ a mesh of several is surfaced as each would be alone (as ``energy.py``'s scales 
 
 from __future__ import annotations
 
-import hashlib
-from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import jax
@@ -49,7 +47,7 @@ from .curvature import mean_curvature_vectors_on, opposite_edges, targets_from_h
 from .errors import SolveError
 from .geometry import dot, normalize, vertex_normals, vertex_normals_jax
 from .operators import _laplacian_values, voronoi_areas
-from .sparse import symmetric_product
+from .sparse import RowSlots, symmetric_product
 
 #: The first round is taken only if its step (largest vertex move) is at least this fraction of
 #: the network's size (:func:`network_size`): between the first steps of the analytic networks,
@@ -169,24 +167,31 @@ class MetricSolves:
 
     def __init__(self, pattern, c: int, rounds: int = 0, plan=None):
         self.pattern, self.c, self.keep = pattern, c, max(self.KEEP, rounds)
-        self._factors: OrderedDict = OrderedDict()
+        self._factors: list = []  # (values, M, factor), the latest last
         self._plan = plan  # made on the first factor where not given
 
     def factor(self, values: np.ndarray, M: np.ndarray):
+        """The factor of the matrix of ``values (nnz,)`` and ``M (n,)``, made where none kept
+        is of the same arrays: found by comparing them whole, a fiftieth of the time that
+        hashing them took (a round's matrix comes back once in a re-solve, three times in a
+        gradient)."""
+        for i, (v, m, factor) in enumerate(self._factors):
+            if np.array_equal(v, values) and np.array_equal(m, M):
+                self._factors.append(self._factors.pop(i))
+                return factor
+        factor = self._make(values, M)
+        # copies: a host callback's arguments are the runtime's buffers, reused after it returns
+        self._factors.append((values.copy(), M.copy(), factor))
+        del self._factors[:-self.keep]
+        return factor
+
+    def _make(self, values: np.ndarray, M: np.ndarray):
         from .propagate import FreeBlockPlan
         from .solvers import Direct
 
-        key = hashlib.blake2b(values.tobytes() + M.tobytes(), digest_size=16).digest()
-        if key in self._factors:
-            self._factors.move_to_end(key)
-            return self._factors[key]
         if self._plan is None:  # one plan for every round and call of the map
             self._plan = FreeBlockPlan.of(self.pattern, self.c)
-        factor = Direct().system(self._plan.upper(values, M), many_solves=True, upper=True).factor
-        self._factors[key] = factor
-        if len(self._factors) > self.keep:
-            self._factors.popitem(last=False)
-        return factor
+        return Direct().system(self._plan.upper(values, M), many_solves=True, upper=True).factor
 
     def __call__(self, values, M, b):
         x = self.factor(np.asarray(values), np.asarray(M)).solve(np.asarray(b))
@@ -199,8 +204,8 @@ class MetricSolves:
 @jax.tree_util.register_dataclass
 @dataclass(frozen=True)
 class Rounds:
-    """What :func:`refined` needs: the faces ``F (m,3)``, ``slot (m,12)`` and ``index (nnz,2)``
-    of the Laplacian's pattern (``operators.LaplacianPattern``), the open-boundary vertices
+    """What :func:`refined` needs: the faces ``F (m,3)``, ``slot (m,12)`` and ``slots``
+    (``sparse.RowSlots``) of the Laplacian's pattern (``operators.LaplacianPattern``), the open-boundary vertices
     ``rim (n,)``, the curve positions ``X_c (c,3)``, the rounds ``count (n,)`` that each
     vertex's component takes, the patches whose ``N*`` is fitted (``algebraic.PatchFits``),
     each vertex's share of the tangential update ``share (n,)`` (:func:`tangential_shares`);
@@ -210,7 +215,7 @@ class Rounds:
 
     F: jax.Array
     slot: jax.Array
-    index: jax.Array
+    slots: RowSlots
     rim: jax.Array
     X_c: jax.Array
     count: jax.Array
@@ -233,7 +238,7 @@ class Rounds:
         c, fitted = len(X_c), fitted_vertices(fits, pattern.n)
         share, rounds = tangential_shares(fitted), int(counts.max())
         return cls(jnp.asarray(F), jnp.asarray(pattern.slot),
-                   jnp.asarray(np.stack([pattern.rows, pattern.cols], 1)),
+                   RowSlots.of(pattern.rows, pattern.cols, pattern.n),
                    jnp.asarray(pattern.open_boundary()), jnp.asarray(X_c),
                    jnp.asarray(counts[pattern.components]), tuple(fits), jnp.asarray(share),
                    MetricSolves(pattern, c, rounds, plan), rounds, not fitted[c:].all(), bool(share.any()))
@@ -263,11 +268,11 @@ def refine_round(r: Rounds, V: jax.Array, N_c: jax.Array):
     ``h = H . N*``."""
     n, c = V.shape[0], r.X_c.shape[0]
     C = V[r.F]
-    values = _laplacian_values(C, r.slot, r.index.shape[0])
+    values = _laplacian_values(C, r.slot, r.slots.rows.shape[0])
     M = voronoi_areas(C, r.F, n)
 
     def L(X):  # L_s X for X (n,d)
-        return symmetric_product(values, r.index[:, 0], r.index[:, 1], X)
+        return symmetric_product(values, r.slots, X)
 
     def Q(X):  # L_s M^-1 L_s X
         return L(L(X) / M[:, None])

@@ -47,38 +47,71 @@ class SparseMap:
         return linear_map(lambda v: self.M @ v, lambda w: self.MT @ w, x, self.M.shape[0])
 
 
-def symmetric_product(values: jax.Array, rows: jax.Array, cols: jax.Array, X: jax.Array) -> jax.Array:
-    """``A X (n,d)`` for the symmetric ``A (n,n)`` whose entries ``values (nnz,)`` sit at ``rows
-    (nnz,)`` (sorted) and ``cols (nnz,)``, ``X (n,d)``; differentiable in ``values`` and ``X``
-    with derivatives that gather only: ``d values = sum_d (W[rows] * X[cols])`` and ``dX = A W``
-    (``A`` symmetric), where JAX's own rules for a sparse product with varying entries
-    transpose to scatters, over twice the time on the CPU
-    (``benchmarks/results/design_measurements.md``)."""
-    return _symmetric_product(values, rows, cols, X)
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class RowSlots:
+    """A sparse pattern's entries row by row, for products with entries that vary: ``slot
+    (K,n)``, the position in the entries ``values (nnz,)`` of each row's ``k``-th (``nnz``
+    past a row's end, where a zero is read) and ``col (K,n)`` its column, ``K`` the longest
+    row; ``rows (nnz,)`` and ``cols (nnz,)`` the entries' own row and column."""
+
+    slot: jax.Array
+    col: jax.Array
+    rows: jax.Array
+    cols: jax.Array
+
+    @classmethod
+    def of(cls, rows: np.ndarray, cols: np.ndarray, n: int) -> "RowSlots":
+        """From an entry's ``rows (nnz,)`` (sorted) and ``cols (nnz,)`` of an ``(n,n)``
+        pattern."""
+        rows, cols = np.asarray(rows, np.int64), np.asarray(cols, np.int64)
+        count = np.bincount(rows, minlength=n)
+        k = np.arange(len(rows)) - np.repeat(np.cumsum(count) - count, count)
+        slot = np.full((count.max(initial=1), n), len(rows))
+        col = np.zeros_like(slot)
+        slot[k, rows], col[k, rows] = np.arange(len(rows)), cols
+        return cls(*(jnp.asarray(a, jnp.int32) for a in (slot, col, rows, cols)))
+
+
+def symmetric_product(values: jax.Array, slots: RowSlots, X: jax.Array) -> jax.Array:
+    """``A X (n,d)`` for the symmetric ``A (n,n)`` whose entries ``values (nnz,)`` sit at
+    ``slots`` (:class:`RowSlots`), ``X (n,d)``: a sum over each row's ``K`` slots of gathers,
+    differentiable in ``values`` and ``X`` with derivatives that gather too: ``d values =
+    sum_d (W[rows] * X[cols])`` and ``dX = A W`` (``A`` symmetric). A sum by row index
+    (``segment_sum``) is a scatter on the CPU, and JAX's own rules for a sparse product with
+    varying entries transpose to scatters (``benchmarks/results/design_measurements.md``)."""
+    return _symmetric_product(values, slots, X)
+
+
+def _row_sums(values, slots: RowSlots, X):
+    v = jnp.concatenate([values, jnp.zeros(1, values.dtype)])[slots.slot]  # (K,n)
+    out = v[0][:, None] * X[slots.col[0]]
+    for k in range(1, v.shape[0]):
+        out = out + v[k][:, None] * X[slots.col[k]]
+    return out
 
 
 @jax.custom_jvp
-def _symmetric_product(values, rows, cols, X):
-    terms = values[:, None] * X[cols]
-    return jax.ops.segment_sum(terms, rows, num_segments=X.shape[0], indices_are_sorted=True)
+def _symmetric_product(values, slots, X):
+    return _row_sums(values, slots, X)
 
 
 @partial(_symmetric_product.defjvp, symbolic_zeros=True)
 def _symmetric_product_jvp(primals, tangents):
-    values, rows, cols, X = primals
-    d_values, _, _, d_X = tangents
-    out = _symmetric_product(values, rows, cols, X)
+    values, slots, X = primals
+    d_values, _, d_X = tangents
+    out = _row_sums(values, slots, X)
     d_out = jnp.zeros_like(out)
     if not isinstance(d_values, jax.custom_derivatives.SymbolicZero):
-        # column by column: the transpose is then products and sums, where the product with
-        # d_values broadcast would transpose to a reduction over the length-d axis (slow on
-        # the CPU, autodiff.py)
-        Xc = X[cols]
-        d_out = d_out + jnp.stack([jax.ops.segment_sum(d_values * Xc[:, k], rows, num_segments=X.shape[0],
-                                                       indices_are_sorted=True)
-                                   for k in range(X.shape[1])], 1)
+        Xc = X[slots.cols]
+
+        def entries(W):  # the transpose: column by column, a sum over the short length-d axis
+            Wr = W[slots.rows]  # being a reduction that XLA's CPU backend runs slowly (autodiff.py)
+            return sum(Wr[:, k] * Xc[:, k] for k in range(X.shape[1]))
+
+        d_out = d_out + linear_map(lambda dv: _row_sums(dv, slots, X), entries, d_values, out.shape)
     if not isinstance(d_X, jax.custom_derivatives.SymbolicZero):
-        product = lambda W: _symmetric_product(values, rows, cols, W)  # noqa: E731
+        product = lambda W: _row_sums(values, slots, W)  # noqa: E731
         d_out = d_out + linear_map(product, product, d_X, X.shape[0])
     return out, d_out
 

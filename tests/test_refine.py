@@ -341,10 +341,13 @@ def test_a_host_rounds_planned_quadratic_is_scipys():
     np.testing.assert_allclose(got.solve(y), want.solve(y), rtol=0, atol=1e-11 * np.abs(want.solve(y)).max())
 
 
-def test_the_rounds_factors_from_the_plan_give_the_previous_versions_map():
-    """``MetricSolves`` sums its free block from ``propagate.FreeBlockPlan``; with the previous
-    version's assembly (SciPy's whole product, ``benchmarks/bench_rounds.scipy_factor``) the
-    map through two forced rounds gives the same vertices and gradient, to rounding."""
+def test_the_rounds_give_the_map_of_scipys_assembly_and_of_the_previous_version():
+    """``MetricSolves`` sums its free block from ``propagate.FreeBlockPlan`` and multiplies by a
+    round's Laplacian with ``sparse.RowSlots``; with SciPy's whole product as the factor's
+    matrix (``min_quad_with_fixed(biharmonic_matrix(...))``), and with the previous version's
+    product and factor lookup (``benchmarks/bench_rounds.py``, which times the two against each
+    other), the map through two forced rounds gives the same vertices and gradient, to
+    rounding."""
     import runpy
     from dataclasses import replace
     from pathlib import Path
@@ -352,9 +355,16 @@ def test_the_rounds_factors_from_the_plan_give_the_previous_versions_map():
     import jax
     import jax.numpy as jnp
 
+    from curvejax import refine
     from curvejax.model import Problem, build_model, discretize, vertices_from_normals
     from curvejax.options import Options
+    from curvejax.propagate import biharmonic_matrix
     from curvejax.refine import MetricSolves, Rounds
+    from curvejax.solvers import Direct, min_quad_with_fixed
+
+    def scipy_make(self, values, M):
+        Q = biharmonic_matrix(self.pattern.csr(values), M)
+        return min_quad_with_fixed(Q, self.c, Direct(), many_solves=True).system.factor
 
     bench = runpy.run_path(str(Path(__file__).resolve().parents[1] / "benchmarks" / "bench_rounds.py"))
     net = examples.ellipsoid(spacing=0.15)
@@ -362,15 +372,24 @@ def test_the_rounds_factors_from_the_plan_give_the_previous_versions_map():
     model, _ = build_model(problem, Options(), many_solves=True)
     model = replace(model, rounds=Rounds.of(problem.F, problem.pattern, problem.X_c, [2]))
     n0 = jnp.asarray(examples.perturb_normals(net, 5.0, seed=3).normals)
-    loss = lambda n: jnp.sum(vertices_from_normals(model, n)[:, 2] ** 2)  # noqa: E731
-    plan = (np.asarray(vertices_from_normals(model, n0)), np.asarray(jax.grad(loss)(n0)))
-    model.rounds.solves._factors.clear()
-    factor = MetricSolves.factor
+    traced = vertices_from_normals.__wrapped__  # traced anew for each version below
+
+    def run():
+        model.rounds.solves._factors.clear()
+        f = jax.jit(lambda n: traced(model, n))
+        return np.asarray(f(n0)), np.asarray(jax.jit(jax.grad(lambda n: jnp.sum(f(n)[:, 2] ** 2)))(n0))
+
+    this = run()
+    kept = MetricSolves._make, MetricSolves.factor, refine.symmetric_product
     try:
-        MetricSolves.factor = bench["scipy_factor"]
-        scipy = (np.asarray(vertices_from_normals(model, n0)), np.asarray(jax.grad(loss)(n0)))
+        MetricSolves._make = scipy_make
+        scipy = run()
+        MetricSolves._make = kept[0]
+        MetricSolves.factor, refine.symmetric_product = bench["VERSIONS"]["previous"]
+        previous = run()
     finally:
-        MetricSolves.factor = factor
-    assert np.abs(plan[0] - np.asarray(model.V_star)).max() > 1e-3  # the rounds moved it
-    for a, b in zip(plan, scipy):
-        np.testing.assert_allclose(a, b, rtol=0, atol=1e-11 * np.abs(b).max())
+        MetricSolves._make, MetricSolves.factor, refine.symmetric_product = kept
+    assert np.abs(this[0] - np.asarray(model.V_star)).max() > 1e-3  # the rounds moved it
+    for other in (scipy, previous):
+        for a, b in zip(this, other):
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-11 * np.abs(b).max())

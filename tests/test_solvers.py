@@ -415,3 +415,11 @@ def test_linear_map_uses_the_given_transpose():
         np.testing.assert_allclose(jax.vmap(f)(jnp.stack([x, dx]))[1], A @ dx, rtol=1e-14)
         J = jax.jacfwd(lambda x: f(x)[0, 0])(x)
         np.testing.assert_allclose(J[:, 0], A[0], rtol=1e-14)
+    # a map whose output's trailing axes are not its input's: from (4,) to (3,2)
+    B = jnp.asarray(rng.standard_normal((6, 4)))
+    f = lambda x: linear_map(lambda v: (B @ v).reshape(3, 2), lambda w: 2 * B.T @ w.ravel(), x, (3, 2))  # noqa: E731
+    x, dx, w = (jnp.asarray(rng.standard_normal(k)) for k in (4, 4, (3, 2)))
+    np.testing.assert_allclose(f(x), (B @ x).reshape(3, 2), rtol=1e-14)
+    np.testing.assert_allclose(jax.jvp(f, (x,), (dx,))[1], (B @ dx).reshape(3, 2), rtol=1e-14)
+    np.testing.assert_allclose(jax.vjp(f, x)[1](w)[0], 2 * B.T @ w.ravel(), rtol=1e-14)
+    np.testing.assert_allclose(jax.vmap(f)(jnp.stack([x, dx]))[1], (B @ dx).reshape(3, 2), rtol=1e-14)

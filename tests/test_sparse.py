@@ -7,7 +7,7 @@ import numpy as np
 import scipy.sparse as sp
 from jax.experimental import sparse as jsparse
 
-from curvejax.sparse import symmetric_product
+from curvejax.sparse import RowSlots, symmetric_product
 
 
 def _matrix(n=40, seed=1):
@@ -22,12 +22,12 @@ def test_symmetric_product_and_its_derivatives_match_scipy_and_bcoo():
     n = A.shape[0]
     rng = np.random.default_rng(0)
     X, W = rng.standard_normal((n, 3)), rng.standard_normal((n, 3))
-    values = jnp.asarray(A.data)
-    np.testing.assert_allclose(np.asarray(symmetric_product(values, rows, cols, jnp.asarray(X))), A @ X,
+    values, slots = jnp.asarray(A.data), RowSlots.of(rows, cols, n)
+    np.testing.assert_allclose(np.asarray(symmetric_product(values, slots, jnp.asarray(X))), A @ X,
                                rtol=0, atol=1e-13)
 
     def ours(v, X):
-        return jnp.sum(W * jnp.sin(symmetric_product(v, rows, cols, symmetric_product(v, rows, cols, X))))
+        return jnp.sum(W * jnp.sin(symmetric_product(v, slots, symmetric_product(v, slots, X))))
 
     def bcoo(v, X):
         L = jsparse.BCOO((v, jnp.stack([jnp.asarray(rows), jnp.asarray(cols)], 1)), shape=(n, n))
@@ -41,3 +41,22 @@ def test_symmetric_product_and_its_derivatives_match_scipy_and_bcoo():
     # second order (forward over reverse), as the sensitivities take it
     np.testing.assert_allclose(np.asarray(jax.hessian(ours, 1)(*args)), np.asarray(jax.hessian(bcoo, 1)(*args)),
                                rtol=0, atol=1e-11)
+
+
+def test_row_slots_pad_short_and_empty_rows_with_zeros():
+    """Rows of 1 to 4 entries and an empty one (an isolated vertex): each row's product is its
+    own entries' sum, the padded slots adding nothing, in the product and in its derivatives."""
+    n = 6
+    dense = np.zeros((n, n))
+    for i, j in ((0, 0), (0, 1), (0, 2), (0, 3), (1, 1), (1, 2), (2, 2), (3, 3), (5, 5)):
+        dense[i, j] = dense[j, i] = 1.0 + i + 2 * j
+    A = sp.csr_matrix(dense)
+    A.sort_indices()
+    rows, cols = np.repeat(np.arange(n), np.diff(A.indptr)), A.indices
+    slots = RowSlots.of(rows, cols, n)
+    assert slots.slot.shape == (4, n) and np.asarray(slots.slot)[:, 4].tolist() == [A.nnz] * 4
+    X = np.random.default_rng(2).standard_normal((n, 2))
+    np.testing.assert_allclose(symmetric_product(jnp.asarray(A.data), slots, jnp.asarray(X)), dense @ X,
+                               rtol=0, atol=1e-14)
+    g = jax.grad(lambda v: jnp.sum(symmetric_product(v, slots, jnp.asarray(X)) ** 2))(jnp.asarray(A.data))
+    np.testing.assert_allclose(g, 2 * np.sum((dense @ X)[rows] * X[cols], axis=1), rtol=1e-13)
