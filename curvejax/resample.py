@@ -25,7 +25,7 @@ from typing import NamedTuple
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.interpolate import CubicSpline
+from scipy.interpolate import BSpline, CubicSpline, make_interp_spline
 
 from .errors import NetworkError, OptionError, SpacingError
 from .network import CurveNetwork
@@ -219,7 +219,7 @@ class _Spline(NamedTuple):
     ``arc (f,)`` at the parameters ``fine``."""
 
     t: np.ndarray
-    basis: CubicSpline
+    basis: CubicSpline | BSpline
     fine: np.ndarray
     arc: np.ndarray
 
@@ -295,20 +295,20 @@ def _segment_spline(X: np.ndarray, loop: bool) -> _Spline:
     """The cubic spline through the samples ``X (k,3)`` of one segment, with its arc length."""
     t = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(X, axis=0), axis=1))])
     Y = np.eye(len(t))
+    # A cubic spline is linear in its data: the curve's is the basis times the samples. The
+    # not-a-knot one from make_interp_spline where it applies (at least four samples): half
+    # CubicSpline's time, which is mostly its checks of the input, for the same spline
     if loop:
         Y[-1] = Y[0]  # the closing sample is the first one again
-    basis = CubicSpline(t, Y, bc_type="periodic" if loop else "not-a-knot")
-    # A cubic spline is linear in its data: the curve's is the basis times the samples, and its
-    # derivative on interval i is c2 + 2 c1 s + 3 c0 s^2 at s = x - t_i (summed as PPoly sums it,
-    # without its search for each point's interval: the fine grid's are known).
-    c = basis.c @ X
+        basis = CubicSpline(t, Y, bc_type="periodic")
+    elif len(t) < 4:
+        basis = CubicSpline(t, Y, bc_type="not-a-knot")
+    else:
+        basis = make_interp_spline(t, Y, k=3)
     steps = np.arange(_ARC_SUBSTEPS) / _ARC_SUBSTEPS
     fine = np.append((t[:-1, None] + np.diff(t)[:, None] * steps).ravel(), t[-1])
-    interval = np.append(np.repeat(np.arange(len(t) - 1), _ARC_SUBSTEPS), len(t) - 2)
-    s = (fine - t[interval])[:, None]
     # Arc length of the spline itself (not the chord lengths), on the fine grid.
-    v = np.linalg.norm(c[2][interval] + (2.0 * c[1])[interval] * s + (3.0 * c[0])[interval] * (s * s),
-                       axis=1)
+    v = np.linalg.norm(basis(fine, 1) @ X, axis=1)
     arc = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(fine))])
     return _Spline(t, basis, fine, arc)
 

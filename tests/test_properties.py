@@ -231,15 +231,16 @@ def sphere_beside_petal(lilium, h, **options):
     return net, curvejax.surface(net, spacing=h, **options), alone
 
 
-def assert_surfaced_as_each_alone(both, alone, h):
-    """The one mesh ``both`` is the meshes ``alone`` side by side (size 4: the pair's extent)."""
+def assert_surfaced_as_each_alone(both, alone, h, tol=1e-9):
+    """The one mesh ``both`` is the meshes ``alone`` side by side (size 4: the pair's extent),
+    to ``tol`` of it."""
     V = np.concatenate([s.vertices for s in alone])
     offsets = np.cumsum([0] + [len(s.vertices) for s in alone])
     F = np.concatenate([s.faces + o for s, o in zip(alone, offsets)])
     N = np.concatenate([s.normals for s in alone])
     # after rounds N* is the last round's, from the metric of a surface that the two solves
     # round differently: a vertex off by e turns the normals by about e / h (measured 3e-9)
-    assert_same_mesh((V, F, N), mesh(both), size=4.0, normal_tol=1e-9 * 4.0 / h)
+    assert_same_mesh((V, F, N), mesh(both), size=4.0, tol=tol, normal_tol=tol * 4.0 / h)
 
 
 def test_components_are_surfaced_as_each_alone(lilium, lilium_surfaces):
@@ -248,7 +249,12 @@ def test_components_are_surfaced_as_each_alone(lilium, lilium_surfaces):
     area of V*, the mean vertex area) per component for this."""
     _, h = lilium_surfaces  # the petal alone has the shapes of lilium_surfaces: jit compiles less
     _, both, alone = sphere_beside_petal(lilium, h, soft_weight=1.0, energy="uniform")
-    assert_surfaced_as_each_alone(both, alone, h)
+    # soft constraints round more: the petal moved by 2 (as here) and moved back differs by
+    # 1.1e-10 on the paper's surface and up to 4.3e-9 after its rounds with these options, against
+    # 1.6e-13 with hard ones (a script outside the package); so the petal beside the sphere,
+    # whose coordinates are moved so, differs from the petal alone by 2.7e-9 and, with the
+    # splines of make_interp_spline (the same to 1e-15), 1.1e-8
+    assert_surfaced_as_each_alone(both, alone, h, tol=1e-8)
 
 
 def test_components_take_their_own_refinement_rounds(lilium, lilium_surfaces):
