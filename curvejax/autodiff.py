@@ -35,7 +35,10 @@ def linear_map(apply, transpose, x: jax.Array, rows) -> jax.Array:
         return flat.reshape(shape)
     q, rows = x.shape[0], shape[0]
     size = max(q, rows)
-    pad = lambda v, k: v if k == size else jnp.pad(v, ((0, size - k),) + ((0, 0),) * (v.ndim - 1))  # noqa: E731
+
+    def pad(v, k):  # zero rows up to size, whatever v's trailing axes
+        return v if k == size else jnp.pad(v, ((0, size - k),) + ((0, 0),) * (v.ndim - 1))
+
     y = jax.lax.custom_linear_solve(lambda v: v, pad(x, q), lambda _, b: pad(apply(b[:q]), rows),
                                     transpose_solve=lambda _, c: pad(transpose(c[:rows]), q))
     return y[:rows]

@@ -1,6 +1,7 @@
 """Sparse matrices between SciPy and JAX: the converters, :class:`SparseMap`, a constant
 sparse matrix as a linear map with its transpose stored, and :func:`symmetric_product`, a
-symmetric one whose entries vary (a refinement round's own Laplacian). Apart from the operators (a domain
+symmetric one whose entries vary (a refinement round's own Laplacian), over its pattern laid
+out row by row (:class:`RowSlots`). Apart from the operators (a domain
 stage) so that the solvers, which need them too, import no stage of the method.
 """
 
