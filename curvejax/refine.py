@@ -205,10 +205,10 @@ class MetricSolves:
 @dataclass(frozen=True)
 class Rounds:
     """What :func:`refined` needs: the faces ``F (m,3)``, ``slot (m,12)`` and ``slots``
-    (``sparse.RowSlots``) of the Laplacian's pattern (``operators.LaplacianPattern``), the open-boundary vertices
-    ``rim (n,)``, the curve positions ``X_c (c,3)``, the rounds ``count (n,)`` that each
-    vertex's component takes, the patches whose ``N*`` is fitted (``algebraic.PatchFits``),
-    each vertex's share of the tangential update ``share (n,)`` (:func:`tangential_shares`);
+    (``sparse.RowSlots``) of the Laplacian's pattern (``operators.LaplacianPattern``), the
+    open-boundary vertices ``rim (n,)``, the curve positions ``X_c (c,3)``, the rounds ``count
+    (n,)`` that each vertex's component takes, the patches whose ``N*`` is fitted
+    (``algebraic.PatchFits``), each vertex's share of the tangential update ``share (n,)`` (:func:`tangential_shares`);
     static: the host solves, the most rounds any component takes, whether any free vertex's
     ``N*`` is propagated (else every one is fitted, and a round makes one solve, not two) and
     whether any share is not 0. Hard constraints and the area energy (the defaults) only."""

@@ -63,7 +63,7 @@ class RowSlots:
 
     @classmethod
     def of(cls, rows: np.ndarray, cols: np.ndarray, n: int) -> "RowSlots":
-        """From an entry's ``rows (nnz,)`` (sorted) and ``cols (nnz,)`` of an ``(n,n)``
+        """From the entries' ``rows (nnz,)`` (sorted) and ``cols (nnz,)`` of an ``(n,n)``
         pattern."""
         rows, cols = np.asarray(rows, np.int64), np.asarray(cols, np.int64)
         count = np.bincount(rows, minlength=n)
