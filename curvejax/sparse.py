@@ -106,13 +106,14 @@ def _symmetric_product_jvp(primals, tangents):
     if not isinstance(d_values, jax.custom_derivatives.SymbolicZero):
         Xc = X[slots.cols]
 
-        def entries(W):  # the transpose: column by column, a sum over the short length-d axis
-            Wr = W[slots.rows]  # being a reduction that XLA's CPU backend runs slowly (autodiff.py)
+        def entries(W):  # the transpose, column by column: a reduction over the length-d
+            Wr = W[slots.rows]  # axis runs slowly on XLA's CPU backend (autodiff.py)
             return sum(Wr[:, k] * Xc[:, k] for k in range(X.shape[1]))
 
-        d_out = d_out + linear_map(lambda dv: _row_sums(dv, slots, X), entries, d_values, out.shape)
+        # the tangents through this rule again, so that second derivatives gather too
+        d_out = d_out + linear_map(lambda dv: _symmetric_product(dv, slots, X), entries, d_values, out.shape)
     if not isinstance(d_X, jax.custom_derivatives.SymbolicZero):
-        product = lambda W: _row_sums(values, slots, W)  # noqa: E731
+        product = lambda W: _symmetric_product(values, slots, W)  # noqa: E731
         d_out = d_out + linear_map(product, product, d_X, X.shape[0])
     return out, d_out
 
