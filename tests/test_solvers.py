@@ -204,6 +204,23 @@ def test_shared_analyses_outlive_their_factors_within_the_block(biharmonic_block
     assert kept() is None
 
 
+def test_mkl_is_the_library_pypardisos_search_finds(monkeypatch):
+    import os
+
+    from curvejax.solvers import direct
+
+    if direct.pypardiso is None:
+        pytest.skip("pypardiso (MKL) is not available on this platform")
+    ours = direct._mkl_library()
+    theirs = direct.pypardiso.PyPardisoSolver().libmkl
+    assert os.path.realpath(ours._name) == os.path.realpath(theirs._name)
+    assert hasattr(ours, "pardiso")
+    # the variable pypardiso reads names the library whatever is installed beside Python
+    monkeypatch.setenv("PYPARDISO_MKL_RT", "/nonexistent/libmkl_rt.so")
+    with pytest.raises(OSError):
+        direct._mkl_library()
+
+
 def test_pardiso_rejects_an_indefinite_matrix(biharmonic_block):
     from curvejax.solvers import direct
 

@@ -23,7 +23,9 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import functools
+import glob
 import itertools
+import os
 import sys
 import threading
 import weakref
@@ -71,11 +73,25 @@ _SPD = 2  # PARDISO's mtype: real symmetric positive definite
 _PURE_CALLBACK = False
 
 
+def _mkl_library() -> ctypes.CDLL:
+    """MKL's runtime library, as pypardiso finds it, but first where pypardiso's own dependency,
+    the ``mkl`` wheel, installs it (``sys.prefix/lib``): pypardiso's search asks the system's
+    linker (``ctypes.util.find_library``, which runs ``ldconfig``) and then walks every folder
+    under ``sys.prefix``, which a ``curvejax`` call paid once per process
+    (``benchmarks/results/design_measurements.md``). ``PYPARDISO_MKL_RT`` still names it
+    first, as for pypardiso."""
+    if os.environ.get("PYPARDISO_MKL_RT") is None:
+        for path in sorted(glob.glob(os.path.join(sys.prefix, "lib", "libmkl_rt.*")), key=len):
+            with contextlib.suppress(OSError):
+                return ctypes.CDLL(path)
+    return pypardiso.PyPardisoSolver().libmkl
+
+
 def _mkl_pardiso():
-    """MKL's ``pardiso`` entry point, from the library pypardiso located (loaded once)."""
+    """MKL's ``pardiso`` entry point (:func:`_mkl_library`, loaded once)."""
     global _PARDISO_FN
     if _PARDISO_FN is None:
-        fn = pypardiso.PyPardisoSolver().libmkl.pardiso
+        fn = _mkl_library().pardiso
         i32 = ctypes.POINTER(ctypes.c_int32)
         fn.argtypes = [ctypes.POINTER(ctypes.c_int64)] + [i32] * 5 + [ctypes.c_void_p, i32, i32, i32,
                                                                      i32, i32, i32, ctypes.c_void_p,
