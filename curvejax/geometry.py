@@ -27,7 +27,8 @@ def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     of the normals of the faces around each vertex (libigl's default); zero for a vertex in no
     face."""
     V, F = np.asarray(V, float), np.asarray(F, np.int64)
-    face = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])  # twice the area, normal
+    C = np.take(V, F, axis=0)  # one gather of the corners, not one per column of F
+    face = np.cross(C[:, 1] - C[:, 0], C[:, 2] - C[:, 0])  # twice the area, normal
     # a weighted bincount per component: np.add.at's unbuffered scatter is far slower
     corners, n = F.ravel(), len(V)
     N = np.stack([np.bincount(corners, np.repeat(face[:, k], 3), n) for k in range(3)], 1)

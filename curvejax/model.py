@@ -164,6 +164,12 @@ class Problem:
         return LaplacianPattern.of(self.F, self.n)
 
     @cached_property
+    def normal_map(self) -> SparseMap:
+        """:attr:`S` as a JAX linear map, made once: every model built on this problem (the
+        paper's and each refinement round's) resamples the input normals with it."""
+        return SparseMap.of(self.S)
+
+    @cached_property
     def free_block_plan(self) -> FreeBlockPlan:
         """The products of ``(L_s M^-1 L_s)_ff``'s upper triangle on :attr:`pattern`, made once:
         every refinement round's factor, on the host and in the differentiable map, is summed
@@ -348,7 +354,7 @@ def build_model(problem: Problem, options: Options = Options(), many_solves: boo
         factors = None
     es = energy_system(same or fixed(soft_matrix(Q, w), k, factors), G, problem.X_c, w)
     clock("factorize")
-    model = Model(SparseMap.of(problem.S), X_c, V_star, A_star, opposite_edges(V_star, F, A_star),
+    model = Model(problem.normal_map, X_c, V_star, A_star, opposite_edges(V_star, F, A_star),
                   jnp.asarray(pattern.open_boundary()), F, interpolant2, es,
                   options.curvature if initial is None else ROUND_CURVATURE, method,
                   fits=fits)

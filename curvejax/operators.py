@@ -123,13 +123,23 @@ def _dot(u, v, xp):
     return xp.einsum("...d,...d->...", u, v)
 
 
+def _edge_products(C, xp):
+    """``(sq (m,3), dot (m,3), twice (m,))`` from ``C (m,3,d)``: each face's squared edge
+    lengths (the edge opposite each corner), the dot product ``(C_next - C) . (C_prev - C)`` of
+    the two edges at each corner, and twice the face's area (Lagrange's identity on two of its
+    edges, once a face). The cotangents and the mixed-Voronoi areas are both made of them."""
+    e = opposite_edge_vectors(C, xp)
+    sq = _dot(e, e, xp)
+    dot = -_dot(_corners(e, _NEXT, xp), _corners(e, _PREV, xp), xp)
+    twice = xp.sqrt(xp.maximum(sq[:, 1] * sq[:, 2] - dot[:, 0] ** 2, 0.0))
+    return sq, dot, twice
+
+
 def cotangents(C, xp=jnp):
-    """``cot (m,3)``: cotangent of each face's angle at each corner, from ``C (m,3,d)``."""
-    u = _corners(C, _NEXT, xp) - C
-    v = _corners(C, _PREV, xp) - C
-    dot = _dot(u, v, xp)
-    cross = xp.sqrt(xp.maximum(_dot(u, u, xp) * _dot(v, v, xp) - dot**2, 0.0))
-    return dot / cross
+    """``cot (m,3)``: cotangent of each face's angle at each corner, from ``C (m,3,d)``: the
+    dot product of the corner's two edges over twice the face's area."""
+    _, dot, twice = _edge_products(C, xp)
+    return dot / twice[:, None]
 
 
 def _laplacian_contributions(cot, xp):
@@ -139,22 +149,26 @@ def _laplacian_contributions(cot, xp):
     return xp.concatenate([w, w, -w, -w], axis=1)
 
 
-def _corner_areas(C, cot, xp):
-    """``(m,3)``: each corner's share of its face in the mixed-Voronoi areas (Meyer et al. 2003).
+def _corner_areas(sq, cot, twice, xp):
+    """``(m,3)``: each corner's share of its face in the mixed-Voronoi areas (Meyer et al. 2003),
+    from :func:`_edge_products`' ``sq (m,3)`` and ``twice (m,)`` and the cotangents ``cot (m,3)``.
 
     On a face with no obtuse angle each corner gets its Voronoi region,
     ``(|e_ij|^2 cot_k + |e_ik|^2 cot_j) / 8``; on an obtuse face the obtuse corner gets half
-    the face's area and the others a quarter each. ``cot (m,3)``: ``cotangents(C)``.
+    the face's area and the others a quarter each.
     """
-    e = opposite_edge_vectors(C, xp)
-    sq = _dot(e, e, xp)
-    dot = -_dot(_corners(e, _NEXT, xp), _corners(e, _PREV, xp), xp)
-    area = 0.5 * xp.sqrt(xp.maximum(sq[:, 1] * sq[:, 2] - dot[:, 0] ** 2, 0.0))
     voronoi = (_corners(sq, _NEXT, xp) * _corners(cot, _NEXT, xp)
                + _corners(sq, _PREV, xp) * _corners(cot, _PREV, xp)) / 8
     obtuse = cot < 0
     any_obtuse = obtuse.any(1, keepdims=True)
-    return xp.where(any_obtuse, xp.where(obtuse, 0.5, 0.25) * area[:, None], voronoi)
+    return xp.where(any_obtuse, xp.where(obtuse, 0.25, 0.125) * twice[:, None], voronoi)
+
+
+def _cotangents_and_corner_areas(C, xp):
+    """``(cot (m,3), corner areas (m,3))`` from ``C (m,3,d)``, their edge products made once."""
+    sq, dot, twice = _edge_products(C, xp)
+    cot = dot / twice[:, None]
+    return cot, _corner_areas(sq, cot, twice, xp)
 
 
 @partial(jax.jit, static_argnames=("nnz",))
@@ -175,7 +189,7 @@ def cotangent_laplacian(C: jax.Array, pattern: LaplacianPattern) -> jsparse.BCOO
 def voronoi_areas(C: jax.Array, F: jax.Array, n: int) -> jax.Array:
     """``M (n,)``: mixed-Voronoi area of every vertex, from ``C (m,3,d)`` (see
     :func:`_corner_areas`)."""
-    return jax.ops.segment_sum(_corner_areas(C, cotangents(C), jnp).ravel(), F.ravel(), num_segments=n)
+    return jax.ops.segment_sum(_cotangents_and_corner_areas(C, jnp)[1].ravel(), F.ravel(), num_segments=n)
 
 
 def laplacian_and_areas(C, F: np.ndarray, n: int, pattern: LaplacianPattern | None = None
@@ -187,10 +201,10 @@ def laplacian_and_areas(C, F: np.ndarray, n: int, pattern: LaplacianPattern | No
     pattern = LaplacianPattern.of(F, n) if pattern is None else pattern
     C = np.asarray(C, dtype=np.float64)
     with np.errstate(divide="ignore", invalid="ignore"):  # degenerate faces: as JAX, inf/nan
-        cot = cotangents(C, np)
+        cot, areas = _cotangents_and_corner_areas(C, np)
         vals = np.bincount(pattern.slot.ravel(), _laplacian_contributions(cot, np).ravel(),
                            minlength=len(pattern.rows))
-        M = np.bincount(F.ravel(), _corner_areas(C, cot, np).ravel(), minlength=n)
+        M = np.bincount(F.ravel(), areas.ravel(), minlength=n)
     return pattern.csr(vals), M
 
 

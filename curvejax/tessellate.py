@@ -335,9 +335,9 @@ def _triangulate(uv: np.ndarray, area: float, what: str, laid: str = "plane",
     how = {"plane": "on its plane", "developed": "by its boundary's turning (its projection on its plane folds)",
            "circle": "on a circle (its projection on its plane folds)",
            "given": "as the caller laid it"}[laid]
-    _, first, count = np.unique(unit, axis=0, return_index=True, return_counts=True)
-    if (count > 1).any():
-        i, j = np.flatnonzero(np.all(unit == unit[first[count > 1][0]], axis=1))[:2]
+    same = _coinciding(unit)
+    if same is not None:
+        i, j = same
         raise NetworkError(
             f"{what}: laid flat {how}, its boundary vertices {name(i)} and {name(j)} coincide to "
             "1e-6 of its size, so it cannot be triangulated; merge nodes that nearly coincide, or "
@@ -368,6 +368,26 @@ def _triangulate(uv: np.ndarray, area: float, what: str, laid: str = "plane",
             "the curves around it for a loop or a fold"
         )
     return P * scale, t
+
+
+def _coinciding(unit: np.ndarray) -> tuple[int, int] | None:
+    """The first two of the points ``unit (k,2)`` (on :data:`_SNAP`'s grid) that coincide, the
+    smallest such point first in ``(u, v)`` order, or None: each point packed into one integer
+    and sorted, less than half the time of ``np.unique`` over rows (``design_measurements.md``)."""
+    grid = np.rint(unit * _SNAP)
+    if np.abs(grid).max(initial=0.0) >= 2.0**31:  # not packable: rows compared as they are
+        _, first, count = np.unique(unit, axis=0, return_index=True, return_counts=True)
+        if not (count > 1).any():
+            return None
+        i, j = np.flatnonzero(np.all(unit == unit[first[count > 1][0]], axis=1))[:2]
+        return int(i), int(j)
+    key = (grid[:, 0].astype(np.int64) << 32) + grid[:, 1].astype(np.int64)
+    order = np.argsort(key, kind="stable")
+    repeated = np.flatnonzero(key[order[1:]] == key[order[:-1]])
+    if not repeated.size:
+        return None
+    r = repeated[0]  # the smallest repeated point; stable: its first two indices in order
+    return int(order[r]), int(order[r + 1])
 
 
 def _check_flat(t: np.ndarray, X: np.ndarray, what: str, name, h: float, point=lambda i: None):
@@ -406,9 +426,12 @@ def _bounded_by(t: np.ndarray, seg: np.ndarray, n: int) -> bool:
     t = t.astype(np.int64)
     head = np.take(t, [1, 2, 0], axis=1)
     key, twin = (t * n + head).ravel(), (head * n + t).ravel()
-    twin.sort()  # membership by binary search, faster than np.isin's hashing (design_measurements.md)
+    # membership by binary search, faster than np.isin's hashing, and of sorted keys, three
+    # times faster than of the faces' order (design_measurements.md)
+    key.sort()
+    twin.sort()
     at = np.minimum(np.searchsorted(twin, key), len(twin) - 1)
-    boundary = np.sort(key[twin[at] != key])
+    boundary = key[twin[at] != key]
     return np.array_equal(boundary, np.sort(seg[:, 0].astype(np.int64) * n + seg[:, 1]))
 
 
@@ -445,8 +468,10 @@ def _squeezes(points: np.ndarray, faces: np.ndarray, X: np.ndarray) -> bool:
 
 
 def _signed_area(uv: np.ndarray) -> float:
+    """The shoelace formula for the closed polygon ``uv (k,2)`` (counter-clockwise: positive),
+    by slices: ``np.roll``'s overhead was most of its time on a loop of tens of vertices."""
     x, y = uv[:, 0], uv[:, 1]
-    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+    return 0.5 * float(x[:-1] @ y[1:] - x[1:] @ y[:-1] + x[-1] * y[0] - x[0] * y[-1])
 
 
 def _self_intersects(uv: np.ndarray) -> bool:

@@ -22,7 +22,7 @@ from curvejax.network import Curve, CurveNetwork
 from curvejax.model import discretize
 from curvejax.resample import MAX_VERTICES, resample
 from curvejax.tessellate import (_check_flat, _circle, _developed, _folds, _laid_flat, _project, _self_intersects,
-                                 _signed_area, _squeezes, _triangulate, tessellate)
+                                 _signed_area, _squeezes, _triangulate, tessellate, _coinciding, _SNAP)
 
 TABLE1_SPACING = 0.0255
 
@@ -365,6 +365,31 @@ def test_folded_patch_whose_circle_fails_names_its_cycle(monkeypatch):
     assert "merge nodes that nearly coincide" in str(e.value)
     # 1e-4 apart they are distinct vertices, and the circle works.
     assert discretize(band_with_close_nodes(1e-4), 0.05).tessellation.fallback == (0,)
+
+
+def test_coinciding_points_are_the_smallest_repeated_ones_first_as_rows_compared():
+    """``_coinciding`` packs each snapped point into one integer: it names the same two points
+    as comparing the rows (``np.unique`` over rows, the smallest repeated point first, its
+    first two indices), with and without repeats, and for points too far out to pack."""
+    rng = np.random.default_rng(3)
+
+    def by_rows(unit):
+        _, first, count = np.unique(unit, axis=0, return_index=True, return_counts=True)
+        if not (count > 1).any():
+            return None
+        i, j = np.flatnonzero(np.all(unit == unit[first[count > 1][0]], axis=1))[:2]
+        return int(i), int(j)
+
+    for scale in (1.0, 3000.0):  # 3000 radii: past 2^31 grid steps, compared as rows
+        for repeats in (0, 1, 3):
+            unit = np.round(rng.uniform(-scale, scale, (200, 2)) * _SNAP) / _SNAP
+            for _ in range(repeats):
+                a, b = rng.choice(200, 2, replace=False)
+                unit[a] = unit[b]
+            assert _coinciding(unit) == by_rows(unit)
+            assert (_coinciding(unit) is None) == (repeats == 0)
+    square = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 1.0], [0.0, 1.0]])
+    assert _signed_area(square) == 2.0 and _signed_area(square[::-1]) == -2.0
 
 
 def test_a_chord_of_no_length_in_a_face_with_a_free_vertex_squeezes_the_patch():
