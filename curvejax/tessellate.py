@@ -375,7 +375,7 @@ def _coinciding(unit: np.ndarray) -> tuple[int, int] | None:
     smallest such point first in ``(u, v)`` order, or None: each point packed into one integer
     and sorted, less than half the time of ``np.unique`` over rows (``design_measurements.md``)."""
     grid = np.rint(unit * _SNAP)
-    if np.abs(grid).max(initial=0.0) >= 2.0**31:  # not packable: rows compared as they are
+    if not np.abs(grid).max(initial=0.0) < 2.0**31:  # not packable (or NaN): rows compared
         _, first, count = np.unique(unit, axis=0, return_index=True, return_counts=True)
         if not (count > 1).any():
             return None
