@@ -211,10 +211,16 @@ def test_mkl_is_the_library_pypardisos_search_finds(monkeypatch):
 
     if direct.pypardiso is None:
         pytest.skip("pypardiso (MKL) is not available on this platform")
+    import sys
+    from ctypes.util import find_library
+
     ours = direct._mkl_library()
-    theirs = direct.pypardiso.PyPardisoSolver().libmkl
-    assert os.path.realpath(ours._name) == os.path.realpath(theirs._name)
     assert hasattr(ours, "pardiso")
+    if find_library("mkl_rt") is None:  # pypardiso then searches sys.prefix, as here
+        theirs = direct.pypardiso.PyPardisoSolver().libmkl
+        assert os.path.realpath(ours._name) == os.path.realpath(theirs._name)
+    else:  # a system-wide MKL: ours is still the one beside this Python
+        assert os.path.realpath(ours._name).startswith(os.path.realpath(sys.prefix))
     # the variable pypardiso reads names the library whatever is installed beside Python
     monkeypatch.setenv("PYPARDISO_MKL_RT", "/nonexistent/libmkl_rt.so")
     with pytest.raises(OSError):
