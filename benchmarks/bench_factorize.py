@@ -58,7 +58,7 @@ def bench(h: float, runs: int) -> dict:
     b = np.ascontiguousarray(-(B @ problem.X_c))
     row = dict(unknowns=A.shape[0])
     configs = [("cholespy", "cholespy", False)]
-    if direct.pypardiso is not None:
+    if direct.HAVE_PARDISO:
         configs += [("pardiso", "pardiso", False), ("pardiso many", "pardiso", True)]
     for label, name, many in configs:
         direct.CholeskyFactor(A, name, many)  # warm: libraries loaded
@@ -79,7 +79,7 @@ def bench(h: float, runs: int) -> dict:
     b2 = -(B2 @ problem.X_c)
     # (first alive: the second shares its analysis)
     row["second: factor"], _ = _median(lambda: direct.CholeskyFactor(A2) and None, runs)
-    if direct.pypardiso is not None:  # the same with the two-level analysis, and its solve
+    if direct.HAVE_PARDISO:  # the same with the two-level analysis, and its solve
         first_many = direct.CholeskyFactor(A, many_solves=True)
         row["second: many factor"], _ = _median(lambda: direct.CholeskyFactor(A2, many_solves=True) and None,
                                                 runs)

@@ -28,6 +28,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .sparse import to_jax
+
 #: The polynomial degrees tried, lowest first: a plane, then a quadric (a sphere, an ellipsoid, a
 #: cylinder or a cone). A quartic would fit a torus's normals too, but its boundary curves leave
 #: it undetermined (:data:`DETERMINED`).
@@ -140,7 +142,7 @@ class PatchFits:
     def of(cls, fits: list, X_c: np.ndarray, exps: tuple) -> "PatchFits":
         """``fits``: ``(samples, inner)`` index arrays, one pair per patch."""
         padded = _padded(fits, X_c, exps)
-        return cls(*map(jnp.asarray, padded[:-1]), exps, padded[-1])
+        return cls(*map(to_jax, padded[:-1]), exps, padded[-1])
 
 
 def _padded(fits: list, X_c: np.ndarray, exps: tuple) -> tuple:

@@ -50,7 +50,7 @@ from .refine import (ROUND_CURVATURE, Rounds, largest_move, may_go_on, network_s
 from .resample import Resampling, resample, round_up
 from .solvers import (Direct, SolvedProduct, min_quad_with_fixed, raised_as_solve_error,
                       shared_analyses, solver_of)
-from .sparse import SparseMap
+from .sparse import SparseMap, to_jax
 from .tessellate import MIN_ANGLE, Tessellation, least_spacing, patches_area, tessellate
 
 # -- the discrete part ----------------------------------------------------------------------
@@ -295,8 +295,8 @@ def build_model(problem: Problem, options: Options = Options(), many_solves: boo
 
     timings = {}
     c, n = len(problem.X_c), problem.n
-    F = jnp.asarray(problem.F)
-    X_c = jnp.asarray(problem.X_c)
+    F = to_jax(problem.F)
+    X_c = to_jax(problem.X_c)
 
     clock = _Clock(timings)
     pattern = problem.pattern
@@ -308,11 +308,12 @@ def build_model(problem: Problem, options: Options = Options(), many_solves: boo
         clock("factorize")
         interpolant1 = propagation1.interpolant()
         V_star = propagate(interpolant1, X_c)
-        interpolant1.check(X_c, V_star[c:], "position propagation")
-        _check_overshoot(problem, np.asarray(V_star))
+        V_host = np.asarray(V_star)  # checked on the host: an eager slice is one more program to compile
+        interpolant1.check(X_c, V_host[c:], "position propagation")
+        _check_overshoot(problem, V_host)
         clock("propagate")
     else:  # a refinement round (refine.py): the current surface stands for V*
-        V_star = jnp.asarray(initial, dtype=jnp.float64)
+        V_star = to_jax(initial, np.float64)
 
     # A refinement round with the default energy and constraints needs no more of
     # L_s M^-1 L_s than its direct factor and fixed block: summed from the problem's plan, not
@@ -330,7 +331,7 @@ def build_model(problem: Problem, options: Options = Options(), many_solves: boo
     else:
         M2 = np.asarray(voronoi_areas(V_star[F], F, n))
         L2, Q2, propagation2, interpolant2 = L1, Q1, propagation1, interpolant1
-    A_star = jnp.asarray(M2)
+    A_star = to_jax(M2)
 
     # Each connected component is surfaced as it would be alone: scales are per component.
     components = pattern.components
@@ -355,7 +356,7 @@ def build_model(problem: Problem, options: Options = Options(), many_solves: boo
     es = energy_system(same or fixed(soft_matrix(Q, w), k, factors), G, problem.X_c, w)
     clock("factorize")
     model = Model(problem.normal_map, X_c, V_star, A_star, opposite_edges(V_star, F, A_star),
-                  jnp.asarray(pattern.open_boundary()), F, interpolant2, es,
+                  to_jax(pattern.open_boundary()), F, interpolant2, es,
                   options.curvature if initial is None else ROUND_CURVATURE, method,
                   fits=fits)
     return model, timings
@@ -401,18 +402,19 @@ def evaluate(model: Model, normals_in, timings: dict | None = None,
     ``problem``."""
     timings = {} if timings is None else timings
     clock = _Clock(timings)
-    N_star = clock("normals", propagated_normals(model, jnp.asarray(normals_in)))
+    N_star = clock("normals", propagated_normals(model, to_jax(normals_in)))
     H = clock("curvature", target_curvature_vectors(model, N_star))
     if model.method in HOST_BASELINES:
         c = len(problem.X_c)
         L, M = laplacian_and_areas(problem.corners, problem.F, problem.n, problem.pattern)
-        V = clock("solve", method4(L, M, problem.F, problem.X_c, -np.asarray(H[:c])))
+        V = clock("solve", method4(L, M, problem.F, problem.X_c, -np.asarray(H)[:c]))
     else:
         V = clock("solve", optimal_vertices(model, H))
         _check_final(model, H, V)
-    h = jnp.sum(H * N_star, -1)
+    N_star, H = np.asarray(N_star), np.asarray(H)
+    h = np.sum(H * N_star, -1)  # on the host, as the result is: eager JAX would compile two programs
     if model.rounds is not None:
-        V, N_star, h = clock("refine", _refined(model, jnp.asarray(normals_in), V, N_star, h))
+        V, N_star, h = clock("refine", _refined(model, to_jax(normals_in), V, N_star, h))
     return Evaluation(np.asarray(V), np.asarray(N_star), np.asarray(model.V_star), np.asarray(h), timings)
 
 
@@ -462,9 +464,9 @@ def _check_overshoot(problem: Problem, V_star: np.ndarray):
 
 
 def _check_final(model: Model, H, V):
-    es = model.energy
+    es, V = model.energy, np.asarray(V)
     es.solution.check(H, V[es.k:], "final")
-    if not np.isfinite(np.asarray(V)).all():
+    if not np.isfinite(V).all():
         raise SolveError("the surface has non-finite vertices; the mesh may have degenerate triangles")
 
 

@@ -16,7 +16,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import scipy.sparse as sp
 
@@ -28,6 +27,7 @@ from .model import (Discretization, Model, Problem, build_model, discretize, eva
 from .network import CurveNetwork
 from .options import PEERS, Options
 from .solvers import CG, Direct, known_first
+from .sparse import to_jax
 
 
 @dataclass(frozen=True)
@@ -274,7 +274,7 @@ class NormalsToVertices:
         stages' seconds are added to ``timings``."""
         disc = self.discretization
         tess = disc.tessellation
-        e = evaluate(self.model, jnp.asarray(normals), dict(timings or {}))
+        e = evaluate(self.model, to_jax(normals), dict(timings or {}))
         return Surface(e.vertices, tess.F, tess.constrained, e.normals, e.initial_vertices,
                        e.mean_curvature, e.timings, self.options, tess.fallback, disc.resampling.spacing)
 
@@ -295,4 +295,4 @@ def normals_to_vertices(net: CurveNetwork, spacing: float | None = None, **optio
     model, _ = build_model(problem, options, many_solves=True)
     if rounds:
         model = with_rounds(model, problem, net.normals, options, rounds)
-    return NormalsToVertices(model, disc, _as_used(options, differentiable=True)), jnp.asarray(net.normals)
+    return NormalsToVertices(model, disc, _as_used(options, differentiable=True)), to_jax(net.normals)

@@ -47,7 +47,7 @@ from .curvature import mean_curvature_vectors_on, opposite_edges, targets_from_h
 from .errors import SolveError
 from .geometry import dot, normalize, vertex_normals, vertex_normals_jax
 from .operators import _laplacian_values, voronoi_areas
-from .sparse import RowSlots, symmetric_product
+from .sparse import RowSlots, symmetric_product, to_jax
 
 #: The first round is taken only if its step (largest vertex move) is at least this fraction of
 #: the network's size (:func:`network_size`): between the first steps of the analytic networks,
@@ -237,10 +237,10 @@ class Rounds:
             raise ValueError(f"Rounds needs at least one round, got {counts.tolist()}")
         c, fitted = len(X_c), fitted_vertices(fits, pattern.n)
         share, rounds = tangential_shares(fitted), int(counts.max())
-        return cls(jnp.asarray(F), jnp.asarray(pattern.slot),
+        return cls(to_jax(F), to_jax(pattern.slot),
                    RowSlots.of(pattern.rows, pattern.cols, pattern.n),
-                   jnp.asarray(pattern.open_boundary()), jnp.asarray(X_c),
-                   jnp.asarray(counts[pattern.components]), tuple(fits), jnp.asarray(share),
+                   to_jax(pattern.open_boundary()), to_jax(X_c),
+                   to_jax(counts[pattern.components]), tuple(fits), to_jax(share),
                    MetricSolves(pattern, c, rounds, plan), rounds, not fitted[c:].all(), bool(share.any()))
 
 

@@ -1,8 +1,9 @@
-"""Sparse matrices between SciPy and JAX: the converters, :class:`SparseMap`, a constant
-sparse matrix as a linear map with its transpose stored, and :func:`symmetric_product`, a
-symmetric one whose entries vary (a refinement round's own Laplacian), over its pattern laid
-out row by row (:class:`RowSlots`). Apart from the operators (a domain
-stage) so that the solvers, which need them too, import no stage of the method.
+"""Arrays and sparse matrices between the host (NumPy, SciPy) and JAX: :func:`to_jax` and the
+converters, :class:`SparseMap`, a constant sparse matrix as a linear map with its transpose
+stored, and :func:`symmetric_product`, a symmetric one whose entries vary (a refinement round's
+own Laplacian), over its pattern laid out row by row (:class:`RowSlots`). Apart from the
+operators (a domain stage) so that the solvers, which need them too, import no stage of the
+method.
 """
 
 from __future__ import annotations
@@ -17,6 +18,18 @@ import scipy.sparse as sp
 from jax.experimental import sparse as jsparse
 
 from .autodiff import linear_map
+
+
+def to_jax(a, dtype=None) -> jax.Array:
+    """``jnp.asarray(a, dtype)`` for host data ``a`` (what ``np.asarray`` takes) or a JAX array,
+    copied to the device by ``jax.device_put``. Outside a trace, ``jnp.asarray`` of a NumPy
+    array (JAX 0.10) binds ``lax.stage``, which compiles an identity program for each new shape
+    and dtype, and a ``dtype`` that differs compiles a conversion: about a hundredth of a second
+    each, a dozen times in a first ``surface()`` (``benchmarks/results/design_measurements.md``).
+    For host code: under a trace, ``a`` would become a constant of the program."""
+    if isinstance(a, jax.Array):
+        return a if dtype is None else a.astype(dtype)
+    return jax.device_put(np.asarray(a, dtype))
 
 
 def to_scipy(A) -> sp.csr_matrix:
@@ -71,7 +84,7 @@ class RowSlots:
         slot = np.full((count.max(initial=1), n), len(rows))
         col = np.zeros_like(slot)
         slot[k, rows], col[k, rows] = np.arange(len(rows)), cols
-        return cls(*(jnp.asarray(a, jnp.int32) for a in (slot, col, rows, cols)))
+        return cls(*(to_jax(a, np.int32) for a in (slot, col, rows, cols)))
 
 
 def symmetric_product(values: jax.Array, slots: RowSlots, X: jax.Array) -> jax.Array:
@@ -124,5 +137,5 @@ def from_scipy(A: sp.spmatrix) -> jsparse.BCSR:
     and the conversion needs no row indices."""
     A = sp.csr_matrix(A)
     A.sum_duplicates()  # a check only, when A is canonical already
-    return jsparse.BCSR((jnp.asarray(A.data), jnp.asarray(A.indices), jnp.asarray(A.indptr)),
+    return jsparse.BCSR((to_jax(A.data), to_jax(A.indices), to_jax(A.indptr)),
                         shape=A.shape, indices_sorted=True, unique_indices=True)

@@ -125,7 +125,7 @@ def test_direct_solve_of_non_finite_input_raises(lilium):
 def test_factorizers_solve_to_rounding(biharmonic_block, factorizer):
     from curvejax.solvers import direct
 
-    if factorizer == "pardiso" and direct.pypardiso is None:
+    if factorizer == "pardiso" and not direct.HAVE_PARDISO:
         pytest.skip("pypardiso (MKL) is not available on this platform")
     f = direct.CholeskyFactor(biharmonic_block, factorizer)
     B = np.random.default_rng(5).standard_normal((biharmonic_block.shape[0], 3))
@@ -139,7 +139,7 @@ def test_a_factor_given_its_upper_triangle_is_the_whole_matrix_s(biharmonic_bloc
     solves as the whole matrix's factor, and the whole matrix back for products."""
     from curvejax.solvers import direct
 
-    if factorizer == "pardiso" and direct.pypardiso is None:
+    if factorizer == "pardiso" and not direct.HAVE_PARDISO:
         pytest.skip("pypardiso (MKL) is not available on this platform")
     A = sp.csr_matrix(biharmonic_block)
     f = direct.CholeskyFactor(direct.upper_triangle(A), factorizer, upper=True)
@@ -151,7 +151,7 @@ def test_a_factor_given_its_upper_triangle_is_the_whole_matrix_s(biharmonic_bloc
 def test_pardiso_factors_of_one_pattern_share_an_analysis(biharmonic_block):
     from curvejax.solvers import direct
 
-    if direct.pypardiso is None:
+    if not direct.HAVE_PARDISO:
         pytest.skip("pypardiso (MKL) is not available on this platform")
     A = biharmonic_block.tocsr()
     # same pattern, other values: a factor in another slot of the same analysis must solve the
@@ -180,7 +180,7 @@ def test_shared_analyses_outlive_their_factors_within_the_block(biharmonic_block
 
     from curvejax.solvers import direct, shared_analyses
 
-    if direct.pypardiso is None:
+    if not direct.HAVE_PARDISO:
         pytest.skip("pypardiso (MKL) is not available on this platform")
     A = biharmonic_block.tocsr()[1:, 1:]  # a pattern no other test's live factor has
     B = np.random.default_rng(10).standard_normal((A.shape[0], 2))
@@ -209,7 +209,7 @@ def test_mkl_is_the_library_pypardisos_search_finds(monkeypatch):
 
     from curvejax.solvers import direct
 
-    if direct.pypardiso is None:
+    if not direct.HAVE_PARDISO:
         pytest.skip("pypardiso (MKL) is not available on this platform")
     import sys
     from ctypes.util import find_library
@@ -217,7 +217,9 @@ def test_mkl_is_the_library_pypardisos_search_finds(monkeypatch):
     ours = direct._mkl_library()
     assert hasattr(ours, "pardiso")
     if find_library("mkl_rt") is None:  # pypardiso then searches sys.prefix, as here
-        theirs = direct.pypardiso.PyPardisoSolver().libmkl
+        import pypardiso
+
+        theirs = pypardiso.PyPardisoSolver().libmkl
         assert os.path.realpath(ours._name) == os.path.realpath(theirs._name)
     else:  # a system-wide MKL: ours is still the one beside this Python
         assert os.path.realpath(ours._name).startswith(os.path.realpath(sys.prefix))
@@ -230,7 +232,7 @@ def test_mkl_is_the_library_pypardisos_search_finds(monkeypatch):
 def test_pardiso_rejects_an_indefinite_matrix(biharmonic_block):
     from curvejax.solvers import direct
 
-    if direct.pypardiso is None:
+    if not direct.HAVE_PARDISO:
         pytest.skip("pypardiso (MKL) is not available on this platform")
     with pytest.raises(SolveError, match="not positive definite"):
         direct.CholeskyFactor(-sp.csr_matrix(biharmonic_block))

@@ -34,7 +34,6 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import partial
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -43,7 +42,7 @@ from jax.experimental import sparse as jsparse
 
 from ..autodiff import linear_map
 from ..errors import CurvejaxError, OptionError, SolveError
-from ..sparse import SparseMap, from_scipy
+from ..sparse import SparseMap, from_scipy, to_jax
 from .cg import cg_solve
 from .direct import (FACTORIZERS, CholeskyFactor, FactoredProduct, direct_matvec, direct_solve,
                      product_apply, product_transpose, registered, shared_analyses)
@@ -83,15 +82,22 @@ def raised_as_solve_error():
 _SOLVE_ERROR_IN_TRACE = re.compile(r"(?:SolveError|EquinoxRuntimeError): ([^\n]+)")
 
 
-class Direct(eqx.Module):
+def _static(default):
+    """A solver's setting: part of the pytree's structure, not a leaf."""
+    return field(default=default, metadata=dict(static=True))
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class Direct:
     """Sparse Cholesky, factorised once per matrix on the host (``direct.py``).
 
     ``factorizer``: one of ``direct.FACTORIZERS``; None: ``direct.DEFAULT_FACTORIZER``.
     """
 
-    factorizer: str | None = eqx.field(default=None, static=True)
+    factorizer: str | None = _static(None)
 
-    def __check_init__(self):
+    def __post_init__(self):
         if self.factorizer is not None and self.factorizer not in FACTORIZERS:
             raise OptionError(f"unknown factorizer {self.factorizer!r}; choose one of {FACTORIZERS}")
 
@@ -102,10 +108,12 @@ class Direct(eqx.Module):
         factor will serve many solves (``direct.CholeskyFactor``); ``factors`` (a CG
         preconditioner's) is not needed."""
         factor = CholeskyFactor(_unknowns(A), self.factorizer, many_solves, upper)
-        return DirectSystem(jnp.asarray(factor.handle, dtype=jnp.int64), factor)
+        return DirectSystem(to_jax(factor.handle, np.int64), factor)
 
 
-class CG(eqx.Module):
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class CG:
     """Preconditioned conjugate gradients in pure JAX (``cg.py``): runs on accelerators and
     batches under ``vmap``.
 
@@ -121,10 +129,10 @@ class CG(eqx.Module):
     with Jacobi.
     """
 
-    rtol: float = eqx.field(default=1e-12, static=True)
-    atol: float = eqx.field(default=1e-12, static=True)
-    adjoint_rtol: float = eqx.field(default=1e-9, static=True)
-    max_steps: int | None = eqx.field(default=None, static=True)
+    rtol: float = _static(1e-12)
+    atol: float = _static(1e-12)
+    adjoint_rtol: float = _static(1e-9)
+    max_steps: int | None = _static(None)
 
     def system(self, A: sp.spmatrix, factors=None, many_solves: bool = False) -> CGSystem:
         """The system of the SPD ``A (u,u)`` (SciPy) for CG. ``factors = (L, d)``, an SPD
@@ -133,10 +141,10 @@ class CG(eqx.Module):
         solver's concern."""
         A = _unknowns(A)
         if factors is None:
-            preconditioner, steps = Jacobi(jnp.asarray(1.0 / A.diagonal())), max(1000, 10 * A.shape[0])
+            preconditioner, steps = Jacobi(to_jax(1.0 / A.diagonal())), max(1000, 10 * A.shape[0])
         else:
             L, d = factors
-            preconditioner, steps = Multilevel(multigrid(L), jnp.asarray(1.0 / np.asarray(d))), 2000
+            preconditioner, steps = Multilevel(multigrid(L), to_jax(1.0 / np.asarray(d))), 2000
         return CGSystem(from_scipy(A), preconditioner, self,
                         steps if self.max_steps is None else self.max_steps)
 
@@ -198,7 +206,7 @@ class DirectSystem:
         (SciPy) and a constant ``r (u,d)`` or none, both held on the host."""
         C = sp.csr_matrix(C)
         product = FactoredProduct(registered(self.handle), C, r)
-        return DirectProduct(jnp.asarray(product.handle, dtype=jnp.int64), C.shape, r is not None,
+        return DirectProduct(to_jax(product.handle, np.int64), C.shape, r is not None,
                              product)
 
     def check(self, x, b, what: str) -> float:
@@ -323,7 +331,7 @@ class CGSystem:
     def product(self, C: sp.spmatrix, r: np.ndarray | None = None) -> CGProduct:
         """The map ``x (q,d) -> A^-1 (r + C x) (u,d)`` for a constant sparse ``C (u,q)``
         (SciPy) and a constant ``r (u,d)`` or none."""
-        return CGProduct(self, SparseMap.of(sp.csr_matrix(C)), None if r is None else jnp.asarray(r))
+        return CGProduct(self, SparseMap.of(sp.csr_matrix(C)), None if r is None else to_jax(r))
 
     def residual(self, x: jax.Array, b: jax.Array) -> float:
         """``|A x - b| / |b|`` (Frobenius), for checking a solve after the fact."""

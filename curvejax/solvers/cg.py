@@ -11,10 +11,8 @@ program, as lineax's ``throw=True`` would, but with a message that says what to 
 
 from __future__ import annotations
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
-import lineax as lx
 
 #: The start of the message of a CG solve that did not converge (``solvers.raised_as_solve_error``
 #: turns the runtime error that carries it into a :class:`~curvejax.errors.SolveError`).
@@ -29,6 +27,11 @@ def cg_solve(matvec, precondition, b: jax.Array, x0: jax.Array | None, rtol: flo
     start (None: zero). Raises at run time (a ``jax.errors.JaxRuntimeError`` whose message
     starts with :data:`NOT_CONVERGED`) when lineax reports anything but success.
     """
+    # imported here: the direct solver, the CPU's default, needs neither, and equinox and
+    # lineax cost a process 0.2 s (``benchmarks/results/design_measurements.md``)
+    import equinox as eqx
+    import lineax as lx
+
     scale = jnp.maximum(jnp.max(jnp.abs(b)), jnp.finfo(b.dtype).tiny)
     structure = jax.ShapeDtypeStruct(b.shape, b.dtype)
     A = lx.FunctionLinearOperator(matvec, structure, tags=lx.positive_semidefinite_tag)

@@ -24,6 +24,7 @@ import contextlib
 import ctypes
 import functools
 import glob
+import importlib.util
 import itertools
 import os
 import sys
@@ -42,14 +43,14 @@ except ImportError:  # JAX before buffer_callback: pure_callback (slower) serves
 
 from ..errors import OptionError, SolveError
 
-try:
-    import pypardiso
-except ImportError:  # no MKL on this platform
-    pypardiso = None
+#: Whether MKL's PARDISO is installed: pypardiso, which brings the ``mkl`` wheel (x86-64 only).
+#: pypardiso is imported only where :func:`_mkl_library` needs its search: importing it runs
+#: that search, which cost every process 0.15 s (``benchmarks/results/design_measurements.md``).
+HAVE_PARDISO = importlib.util.find_spec("pypardiso") is not None
 
 FACTORIZERS = ("pardiso", "cholespy")
 #: The factoriser used unless one is asked for: the fastest available (see the module doc).
-DEFAULT_FACTORIZER = "pardiso" if pypardiso is not None else "cholespy"
+DEFAULT_FACTORIZER = "pardiso" if HAVE_PARDISO else "cholespy"
 
 #: The host objects traced code reaches by handle: factors and the products made from them.
 _FACTORS: "weakref.WeakValueDictionary[int, CholeskyFactor | FactoredProduct]" = weakref.WeakValueDictionary()
@@ -78,12 +79,15 @@ def _mkl_library() -> ctypes.CDLL:
     the ``mkl`` wheel, installs it (``sys.prefix/lib``): pypardiso's search asks the system's
     linker (``ctypes.util.find_library``, which runs ``ldconfig``) and then walks every folder
     under ``sys.prefix``, which a ``curvejax`` call paid once per process
-    (``benchmarks/results/design_measurements.md``). ``PYPARDISO_MKL_RT`` still names it
-    first, as for pypardiso."""
+    (``benchmarks/results/design_measurements.md``); pypardiso is imported only for that
+    search, which its import runs. ``PYPARDISO_MKL_RT`` still names it first, as for
+    pypardiso."""
     if os.environ.get("PYPARDISO_MKL_RT") is None:
         for path in sorted(glob.glob(os.path.join(sys.prefix, "lib", "libmkl_rt.*")), key=len):
             with contextlib.suppress(OSError):
                 return ctypes.CDLL(path)
+    import pypardiso
+
     return pypardiso.PyPardisoSolver().libmkl
 
 
@@ -228,7 +232,7 @@ class CholeskyFactor:
         else:
             self.A = sp.csr_matrix(A)
         if self.factorizer == "pardiso":
-            if pypardiso is None:
+            if not HAVE_PARDISO:
                 raise OptionError("the pardiso factoriser needs pypardiso (MKL, x86-64 only); "
                                   "use factorizer='cholespy'")
             triangle = self._upper if upper else upper_triangle(A)

@@ -23,13 +23,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import jax
-import jax.numpy as jnp
 import numpy as np
-import pyamg
 import scipy.sparse as sp
 from jax.experimental import sparse as jsparse
 
-from ..sparse import from_scipy
+from ..sparse import from_scipy, to_jax
 
 #: weighted-Jacobi sweeps before and after each coarse correction, and the damping factor
 #: (divided by the spectral radius of D^-1 A), pyamg's recommendation for smoothed aggregation.
@@ -64,6 +62,8 @@ class Multigrid:
 
 def multigrid(A: sp.spmatrix) -> Multigrid:
     """Build the smoothed-aggregation hierarchy of the SPD matrix ``A`` (pyamg)."""
+    import pyamg  # CG's alone: the direct solver's processes need not import it
+
     A = sp.csr_matrix(A)
     ml = pyamg.smoothed_aggregation_solver(A, symmetry="symmetric", max_coarse=MAX_COARSE)
     levels = []
@@ -72,10 +72,10 @@ def multigrid(A: sp.spmatrix) -> Multigrid:
         dinv = 1.0 / Al.diagonal()
         rho = pyamg.util.linalg.approximate_spectral_radius(sp.diags(dinv) @ Al)
         P = sp.csr_matrix(lv.P)
-        levels.append(Level(from_scipy(Al), jnp.asarray(OMEGA / rho * dinv), from_scipy(P),
+        levels.append(Level(from_scipy(Al), to_jax(OMEGA / rho * dinv), from_scipy(P),
                             from_scipy(P.T)))
     coarse = np.linalg.pinv(sp.csr_matrix(ml.levels[-1].A).toarray())
-    return Multigrid(tuple(levels), jnp.asarray(coarse))
+    return Multigrid(tuple(levels), to_jax(coarse))
 
 
 def vcycle(mg: Multigrid, b: jax.Array) -> jax.Array:

@@ -21,9 +21,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import jax.numpy as jnp
 import numpy as np
 import scipy.sparse as sp
+
+from ..sparse import to_jax
 
 
 def known_first(known: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -72,7 +73,7 @@ class FixedQuadratic:
     def solve(self, y: np.ndarray) -> np.ndarray:
         """``x_U (u,d)``, the minimiser's unknowns for the known values ``y (k,d)`` and
         ``c = 0``, solved once."""
-        return np.asarray(self.system.solve(jnp.asarray(-(self.A_UK @ y))))
+        return np.asarray(self.system.solve(to_jax(-(self.A_UK @ y))))
 
 
 def min_quad_with_fixed(A: sp.spmatrix, k: int, solver, factors=None,
