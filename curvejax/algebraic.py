@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 
 import jax
 import jax.numpy as jnp
+import jax.scipy.linalg
 import numpy as np
 
 from .sparse import to_jax
@@ -98,7 +99,10 @@ def fitted_coefficients(J, N, w=None, xp=np):
     :func:`normal_equations`; differentiable in ``N`` with ``xp = jax.numpy``."""
     A, b = normal_equations(J, N, w, xp)
     A = A + RIDGE * xp.trace(A, axis1=-2, axis2=-1)[..., None, None] * xp.eye(A.shape[-1])
-    t = xp.linalg.solve(A, b[..., None])[..., 0]
+    if xp is np:
+        t = np.linalg.solve(A, b[..., None])[..., 0]
+    else:  # A is SPD: JAX's Cholesky solve compiles in under half the time of its LU solve
+        t = jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(A), b[..., None])[..., 0]
     return t / xp.sum(b * t, axis=-1, keepdims=True)
 
 

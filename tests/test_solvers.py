@@ -448,3 +448,25 @@ def test_linear_map_uses_the_given_transpose():
     np.testing.assert_allclose(jax.jvp(f, (x,), (dx,))[1], (B @ dx).reshape(3, 2), rtol=1e-14)
     np.testing.assert_allclose(jax.vjp(f, x)[1](w)[0], 2 * B.T @ w.ravel(), rtol=1e-14)
     np.testing.assert_allclose(jax.vmap(f)(jnp.stack([x, dx]))[1], (B @ dx).reshape(3, 2), rtol=1e-14)
+
+
+def test_a_surface_with_the_direct_solver_imports_no_solver_it_does_not_use():
+    """The CPU's default path needs neither CG's libraries (equinox, lineax, pyamg: 0.45 s of
+    imports) nor pypardiso where MKL lies beside this Python, whose import searches for it
+    (``solvers.direct._mkl_library``)."""
+    import glob
+    import os
+    import subprocess
+    import sys
+
+    from curvejax.solvers import direct
+
+    code = ("import sys, curvejax; from curvejax import examples; "
+            "curvejax.surface(examples.sphere(spacing=0.3)); "
+            "print(sorted({m.split('.')[0] for m in sys.modules} & "
+            "{'equinox', 'lineax', 'pyamg', 'pypardiso', 'optimistix', 'jaxopt'}))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
+                       cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    assert r.returncode == 0, r.stderr
+    beside = direct.HAVE_PARDISO and glob.glob(os.path.join(sys.prefix, "lib", "libmkl_rt.*"))
+    assert r.stdout.strip() == ("[]" if beside or not direct.HAVE_PARDISO else "['pypardiso']"), r.stdout

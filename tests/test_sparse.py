@@ -60,3 +60,36 @@ def test_row_slots_pad_short_and_empty_rows_with_zeros():
                                rtol=0, atol=1e-14)
     g = jax.grad(lambda v: jnp.sum(symmetric_product(v, slots, jnp.asarray(X)) ** 2))(jnp.asarray(A.data))
     np.testing.assert_allclose(g, 2 * np.sum((dense @ X)[rows] * X[cols], axis=1), rtol=1e-13)
+
+
+def test_to_jax_copies_host_arrays_with_their_dtype_and_compiles_nothing():
+    """``to_jax`` is ``jnp.asarray`` for host data, a copy by ``device_put``: where
+    ``jnp.asarray`` of a NumPy array compiles an identity program for each new shape, it
+    compiles none."""
+    from jax._src import compiler
+
+    from curvejax.sparse import to_jax
+
+    compiled = []
+    original = compiler.backend_compile_and_load
+    compiler.backend_compile_and_load = lambda *a, **k: compiled.append(1) or original(*a, **k)
+    try:
+        host = np.arange(12.0).reshape(4, 3) + 0.5
+        x = to_jax(host)
+        ints = to_jax(np.arange(5), np.int32)
+        flags = to_jax(np.array([True, False, True]))
+    finally:
+        compiler.backend_compile_and_load = original
+    assert compiled == []
+    assert x.dtype == jnp.float64 and ints.dtype == jnp.int32 and flags.dtype == jnp.bool_
+    host[0, 0] = -7.0  # a copy: the host array may change after
+    np.testing.assert_array_equal(np.asarray(x), np.arange(12.0).reshape(4, 3) + 0.5)
+    np.testing.assert_array_equal(np.asarray(ints), np.arange(5))
+    assert to_jax(x) is x and to_jax(x, jnp.float32).dtype == jnp.float32
+    # what it stands for: jnp.asarray of a new shape compiles
+    compiler.backend_compile_and_load = lambda *a, **k: compiled.append(1) or original(*a, **k)
+    try:
+        jnp.asarray(np.zeros((3, 331, 2)) + 0.25)  # a shape no other test makes
+    finally:
+        compiler.backend_compile_and_load = original
+    assert compiled, "jnp.asarray no longer compiles: to_jax may go (sparse.to_jax)"
