@@ -229,3 +229,39 @@ def test_bench_skips_a_real_shape_whose_data_is_missing(tmp_path, monkeypatch, c
     assert timed == ["sphere"]
     rows = json.loads((tmp_path / "out" / "bench_pipeline.json").read_text())["rows"]
     assert rows == [{"shape": "sphere", "n_vertices": 2500}]
+
+
+def test_bench_cold_pairs_each_ratio_within_a_run(tmp_path, monkeypatch):
+    """``bench_cold``'s ratios are medians of the ratios within each run, not ratios of
+    medians, and a ``--previous`` that loads this checkout's package is refused."""
+    import itertools
+
+    bench = _script_module("benchmarks", "bench_cold")
+    firsts = itertools.cycle([(2.0, 1.0, 4.0), (3.0, 1.0, 3.0), (9.0, 3.0, 9.0)])  # ours, igl, previous
+    state = {}
+
+    def run(code, arg, pythonpath=None):
+        if pythonpath is None and "igl" not in code:
+            state["now"] = next(firsts)
+        ours, igl, previous = state["now"]
+        if "igl" in code:
+            return dict(imports=0.1, first=igl, process=igl + 1.0)
+        first = ours if pythonpath is None else previous
+        return dict(imports=1.0, first=first, warm=0.5, vertices=10, process=first + 2.0,
+                    file=f"/{pythonpath or 'here'}/curvejax/__init__.py")
+
+    monkeypatch.setattr(bench, "_run", run)
+    monkeypatch.setattr(bench, "_cli", lambda net, folder: 5.0)
+    monkeypatch.setattr(bench, "_network", lambda shape, folder: folder / "x.net")
+    s = type("S", (), dict(constrained=np.array([0]), vertices=np.zeros((2, 3)), faces=np.zeros((1, 3), int)))
+    monkeypatch.setattr(curvejax, "read_network", lambda path: None)
+    monkeypatch.setattr(curvejax, "surface", lambda net: s)
+    row = bench.bench_shape("sphere", 3, "old", tmp_path)
+    assert row["first"] == 3.0 and row["igl_first"] == 1.0
+    assert row["first_over_igl"] == 3.0  # ratios 2, 3, 3: their median, where medians give 3 / 1 too
+    assert row["first_over_previous"] == 1.0  # ratios 0.5, 1, 1; medians alone would give 3 / 4
+    assert "| sphere | 10 |" in bench.markdown([row])
+    monkeypatch.setattr(bench, "_run", lambda code, arg, pythonpath=None: {
+        **run(code, arg), "file": "/here/curvejax/__init__.py"})
+    with pytest.raises(SystemExit, match="does not hold a curvejax package"):
+        bench.bench_shape("sphere", 1, "old", tmp_path)
