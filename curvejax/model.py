@@ -172,8 +172,8 @@ class Problem:
     @cached_property
     def free_block_plan(self) -> FreeBlockPlan:
         """The products of ``(L_s M^-1 L_s)_ff``'s upper triangle on :attr:`pattern`, made once:
-        every refinement round's factor, on the host and in the differentiable map, is summed
-        from it (``propagate.FreeBlockPlan``)."""
+        every direct factor of a propagation (``V*``'s, ``N*``'s, each refinement round's, on
+        the host and in the differentiable map) is summed from it (``propagate.FreeBlockPlan``)."""
         return FreeBlockPlan.of(self.pattern, len(self.X_c))
 
 
@@ -298,13 +298,21 @@ def build_model(problem: Problem, options: Options = Options(), many_solves: boo
     F = to_jax(problem.F)
     X_c = to_jax(problem.X_c)
 
+    def propagation(L, M):
+        # The direct solver factorises the free block of L_s M^-1 L_s alone, summed from the
+        # problem's plan (``propagate.FreeBlockPlan``); SciPy's whole product Q is made only for
+        # CG, and where the energy's own matrix is not the propagation's (None: not made)
+        if isinstance(solver, Direct):
+            return planned_biharmonic_fixed(problem.free_block_plan, L, M, c, solver, many_solves), None
+        Q = biharmonic_matrix(L, M)
+        return fixed(Q, c, (L, 1.0 / M)), Q
+
     clock = _Clock(timings)
     pattern = problem.pattern
     if initial is None:
         L1, M1 = laplacian_and_areas(problem.corners, problem.F, n, pattern)
-        Q1 = biharmonic_matrix(L1, M1)
         clock("operators")
-        propagation1 = fixed(Q1, c, (L1, 1.0 / M1))
+        propagation1, Q1 = propagation(L1, M1)
         clock("factorize")
         interpolant1 = propagation1.interpolant()
         V_star = propagate(interpolant1, X_c)
@@ -315,17 +323,10 @@ def build_model(problem: Problem, options: Options = Options(), many_solves: boo
     else:  # a refinement round (refine.py): the current surface stands for V*
         V_star = to_jax(initial, np.float64)
 
-    # A refinement round with the default energy and constraints needs no more of
-    # L_s M^-1 L_s than its direct factor and fixed block: summed from the problem's plan, not
-    # SciPy's whole product (``propagate.FreeBlockPlan``)
-    planned = (initial is not None and isinstance(solver, Direct) and energy == "area"
-               and soft_weight is None)
     if options.laplacian == "initial":
         L2, M2 = laplacian_and_areas(np.asarray(V_star)[problem.F], problem.F, n, pattern)
-        Q2 = None if planned else biharmonic_matrix(L2, M2)
         clock("operators")
-        propagation2 = (planned_biharmonic_fixed(problem.free_block_plan, L2, M2, c, solver, many_solves)
-                        if planned else fixed(Q2, c, (L2, 1.0 / M2)))
+        propagation2, Q2 = propagation(L2, M2)
         interpolant2 = propagation2.interpolant()
         clock("factorize")
     else:
@@ -345,13 +346,14 @@ def build_model(problem: Problem, options: Options = Options(), many_solves: boo
         # with area weights the energy's matrix is the propagation matrix Q2, and with hard
         # constraints so is the final system
         same = propagation2 if energy == "area" and w is None else None
-        Q, G, d = ((None, sp.csr_matrix(L2), 1.0 / M2) if planned else
+        Q, G, d = ((None, sp.csr_matrix(L2), 1.0 / M2) if same is not None else
                    energy_matrices(L2, M2, energy, components, biharmonic=Q2))
         factors = (L2, d)  # Q = L2 diag(d) L2
     else:
         # the baselines take the first (planar) weights, like V*, which "biharmonic" then is
-        Q, G = baseline_matrices(method, L1, M1, biharmonic=Q1)
         same = propagation1 if method in ("biharmonic",) + HOST_BASELINES else None
+        Q, G = (baseline_matrices(method, L1, M1, biharmonic=Q1) if same is None else
+                (None, sp.csr_matrix((n, n))))
         factors = None
     es = energy_system(same or fixed(soft_matrix(Q, w), k, factors), G, problem.X_c, w)
     clock("factorize")

@@ -43,10 +43,10 @@ class FreeBlockPlan:
     as :func:`biharmonic_matrix` makes it, for new values of ``L_s`` on one pattern: the
     products of ``Q_ij = sum_k L_ki L_kj / M_k`` (``L_s`` symmetric) with ``i <= j`` both free,
     listed once per pattern (:meth:`of`), then summed for each new ``L_s`` and ``M``
-    (:meth:`upper`). A refinement round's factor needs this block alone (the differentiable
-    map makes its right-hand sides in JAX; a round on the host takes ``Q_fc`` beside it,
-    :func:`planned_biharmonic_fixed`), where SciPy's product makes the whole of ``Q`` and then
-    its blocks on every call. ``a, b (p,)``: the two entries of ``L_s`` of each product, ``k (p,)`` its middle
+    (:meth:`upper`). A direct factor of a propagation needs this block alone (a refinement
+    round in the differentiable map makes its right-hand sides in JAX; on the host ``Q_fc``
+    is taken beside it, :func:`planned_biharmonic_fixed`), where SciPy's product makes the
+    whole of ``Q`` and then its blocks on every call. ``a, b (p,)``: the two entries of ``L_s`` of each product, ``k (p,)`` its middle
     vertex, ``target (p,)`` its entry of the upper triangle, whose pattern is ``indptr (u+1,)``
     and ``indices``, ``u = n - c`` free vertices."""
 
@@ -88,8 +88,8 @@ def planned_biharmonic_fixed(plan: FreeBlockPlan, L: sp.spmatrix, M: np.ndarray,
     """``min_quad_with_fixed(biharmonic_matrix(L, M), c, solver, many_solves=many_solves)``
     without SciPy's whole product: ``Q_ff``'s upper triangle summed from ``plan`` (made for
     ``L``'s pattern and ``c``; ``L (n,n)`` symmetric CSR in that pattern's order, ``M (n,)``),
-    and ``Q_fc = L_f: M^-1 L_:c`` from two of ``L``'s row blocks. What a refinement round on
-    the host factorises (``model.build_model``)."""
+    and ``Q_fc = L_f: M^-1 L_:c`` from two of ``L``'s row blocks. What the direct solver
+    factorises for every propagation on the host (``model.build_model``)."""
     L, M = sp.csr_matrix(L), np.asarray(M)
     Q_fc = L[c:] @ scale_rows(L[:c].T.tocsr(), 1.0 / M)
     system = solver.system(plan.upper(L.data, M), many_solves=many_solves, upper=True)
