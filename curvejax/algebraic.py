@@ -101,7 +101,7 @@ def fitted_coefficients(J, N, w=None, xp=np):
     A = A + RIDGE * xp.trace(A, axis1=-2, axis2=-1)[..., None, None] * xp.eye(A.shape[-1])
     if xp is np:
         t = np.linalg.solve(A, b[..., None])[..., 0]
-    else:  # A is SPD: JAX's Cholesky solve compiles in under half the time of its LU solve
+    else:  # A is SPD: JAX's Cholesky solve compiles faster than its LU solve (design_measurements.md)
         t = jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(A), b[..., None])[..., 0]
     return t / xp.sum(b * t, axis=-1, keepdims=True)
 

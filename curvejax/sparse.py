@@ -24,8 +24,8 @@ def to_jax(a, dtype=None) -> jax.Array:
     """``jnp.asarray(a, dtype)`` for host data ``a`` (what ``np.asarray`` takes) or a JAX array,
     copied to the device by ``jax.device_put``. Outside a trace, ``jnp.asarray`` of a NumPy
     array (JAX 0.10) binds ``lax.stage``, which compiles an identity program for each new shape
-    and dtype, and a ``dtype`` that differs compiles a conversion: about a hundredth of a second
-    each, a dozen times in a first ``surface()`` (``benchmarks/results/design_measurements.md``).
+    and dtype, and a ``dtype`` that differs compiles a conversion: a dozen programs in a first
+    ``surface()`` (``benchmarks/results/design_measurements.md``).
     For host code: under a trace, ``a`` would become a constant of the program."""
     if isinstance(a, jax.Array):
         return a if dtype is None else a.astype(dtype)

@@ -27,8 +27,8 @@ def cg_solve(matvec, precondition, b: jax.Array, x0: jax.Array | None, rtol: flo
     start (None: zero). Raises at run time (a ``jax.errors.JaxRuntimeError`` whose message
     starts with :data:`NOT_CONVERGED`) when lineax reports anything but success.
     """
-    # imported here: the direct solver, the CPU's default, needs neither, and equinox and
-    # lineax cost a process 0.2 s (``benchmarks/results/design_measurements.md``)
+    # imported here: the direct solver, the CPU's default, needs neither, and their imports
+    # are a sizeable part of a process's start (``benchmarks/results/design_measurements.md``)
     import equinox as eqx
     import lineax as lx
 

@@ -45,7 +45,7 @@ from ..errors import OptionError, SolveError
 
 #: Whether MKL's PARDISO is installed: pypardiso, which brings the ``mkl`` wheel (x86-64 only).
 #: pypardiso is imported only where :func:`_mkl_library` needs its search: importing it runs
-#: that search, which cost every process 0.15 s (``benchmarks/results/design_measurements.md``).
+#: that search, which every process paid (``benchmarks/results/design_measurements.md``).
 HAVE_PARDISO = importlib.util.find_spec("pypardiso") is not None
 
 FACTORIZERS = ("pardiso", "cholespy")
