@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+import curvejax
 from curvejax import examples, io
 from curvejax.cli import OneLineParser
 from curvejax.errors import CurvejaxError
@@ -112,34 +113,35 @@ def bench_shape(shape: str, runs: int, previous: str | None, folder: Path) -> di
     net = _network(shape, folder)
     with warnings.catch_warnings():  # folded patches: timed as they are
         warnings.simplefilter("ignore", UserWarning)
-        import curvejax
-
         s = curvejax.surface(curvejax.read_network(net))
     b = np.asarray(s.constrained)
     mesh = folder / f"{shape}.npz"
     np.savez(mesh, V=s.vertices, F=s.faces, b=b, bc=s.vertices[b])
     rounds = []
     for _ in range(runs):
-        r = dict(ours=_run(_OURS, net), igl=_run(_IGL, mesh), cli=_cli(net, folder))
+        r = dict(ours=_run(_OURS, net), igl=_run(_IGL, mesh), cli=dict(process=_cli(net, folder)))
         if previous is not None:
             r["previous"] = _run(_OURS, net, previous)
             if Path(r["previous"]["file"]).resolve() == Path(r["ours"]["file"]).resolve():
                 raise SystemExit(f"--previous {previous} does not hold a curvejax package of its own")
         rounds.append(r)
-    med = lambda f: statistics.median(f(r) for r in rounds)  # noqa: E731
+
+    def med(who, key):
+        return statistics.median(r[who][key] for r in rounds)
+
+    def paired(who, base, key):  # the median of the ratios within each run
+        return statistics.median(r[who][key] / r[base][key] for r in rounds)
+
     row = dict(shape=shape, vertices=rounds[0]["ours"]["vertices"], runs=runs,
-               imports=med(lambda r: r["ours"]["imports"]), first=med(lambda r: r["ours"]["first"]),
-               warm=med(lambda r: r["ours"]["warm"]), process=med(lambda r: r["ours"]["process"]),
-               cli=med(lambda r: r["cli"]), igl_imports=med(lambda r: r["igl"]["imports"]),
-               igl_first=med(lambda r: r["igl"]["first"]), igl_process=med(lambda r: r["igl"]["process"]),
-               first_over_igl=med(lambda r: r["ours"]["first"] / r["igl"]["first"]),
-               process_over_igl=med(lambda r: r["ours"]["process"] / r["igl"]["process"]))
+               **{k: med("ours", k) for k in ("imports", "first", "warm", "process")},
+               cli=med("cli", "process"),
+               **{f"igl_{k}": med("igl", k) for k in ("imports", "first", "process")},
+               first_over_igl=paired("ours", "igl", "first"),
+               process_over_igl=paired("ours", "igl", "process"))
     if previous is not None:
-        row.update(previous_imports=med(lambda r: r["previous"]["imports"]),
-                   previous_first=med(lambda r: r["previous"]["first"]),
-                   previous_process=med(lambda r: r["previous"]["process"]),
-                   first_over_previous=med(lambda r: r["ours"]["first"] / r["previous"]["first"]),
-                   process_over_previous=med(lambda r: r["ours"]["process"] / r["previous"]["process"]))
+        row.update(**{f"previous_{k}": med("previous", k) for k in ("imports", "first", "process")},
+                   first_over_previous=paired("ours", "previous", "first"),
+                   process_over_previous=paired("ours", "previous", "process"))
     return row
 
 
